@@ -1,0 +1,17 @@
+# Root config. `python experiments/train.py` runs the whole pipeline (stage=pipeline) on these defaults.
+defaults:
+  - config_schema
+  - env: train          # free | train | test: the scenario the stage runs in (the pipeline picks its own)
+  - controller: contact_aware   # contact_aware | ppoc_cpg | vanilla_ppo
+  - algo: fictitious_play
+  - budget: paper       # smoke (tests, minutes) | paper (the committed results)
+  - _self_
+
+seed: 0
+stage: pipeline         # pipeline | pretrain | vanilla | fictitious_play | single_player | evaluate
+run_dir: null           # null: Hydra's output directory (outputs/DATE/TIME, or multirun/... per job)
+device: cpu
+
+hydra:
+  job:
+    chdir: false

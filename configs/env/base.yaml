@@ -1,0 +1,83 @@
+# Everything the scenarios share. Values marked ASSUMPTION are not given by the paper.
+defaults:
+  - env_schema
+  - _self_
+
+scenario: free
+actuation: cpg          # cpg: action = (u^e for n links, K_f); direct: n chamber commands (vanilla PPO)
+control_dt: 0.1         # s per control step. ASSUMPTION: fine enough for the 300 ms jam window
+physics_dt: 0.01        # s per MuJoCo step; CPG and pneumatics integrate at this rate too
+episode_steps: 1000     # 100 s per episode; tasks (goals) follow one another inside it
+num_threads: 2          # MuJoCo rollout threads
+contact_scale: 1.0      # N. zeta_15:24 = tanh(f / contact_scale). ASSUMPTION (paper: "pre-processed")
+obstacle_sensing_range: 1.0   # m, zeta_25 is clipped to this. ASSUMPTION
+
+robot:
+  n_links: 4
+  segments_per_link: 2  # capsules per soft link, joined by segments_per_link + 1 hinges
+  link_length: 0.10     # m. ASSUMPTION (the paper gives no dimensions)
+  body_length: 0.06     # m, rigid body. ASSUMPTION
+  body_width: 0.04      # m. ASSUMPTION: narrower than the 0.08 m gaps of the obstacle field
+  body_height: 0.03     # m. ASSUMPTION
+  body_mass: 0.10       # kg. ASSUMPTION
+  link_mass: 0.04       # kg per soft link. ASSUMPTION
+  bend_stiffness: 0.5   # N m/rad per hinge: a full-pressure link bends about 3 x 0.2/0.5 = 1.2 rad. ASSUMPTION
+  bend_damping: 0.02    # N m s/rad per hinge. ASSUMPTION
+  armature: 0.0005      # keeps the light chain stable at physics_dt 10 ms
+  wheel_radius: 0.012   # m
+  wheel_friction: 1.0   # Coulomb coefficient of wheel sliding (sideways); rolling is free
+  wheel_damping: 0.0001
+  pneumatics:
+    lag: 0.08           # s, pressure time constant. ASSUMPTION ("delayed")
+    max_torque: 0.2     # N m per hinge at full pressure. ASSUMPTION
+    saturation: 2.0     # torque ~ tanh(2 p) / tanh(2). ASSUMPTION ("nonlinear")
+    noise_std: 0.03     # pressure noise, fraction of full pressure. ASSUMPTION ("stochastic")
+
+cpg:
+  # Matsuoka parameters as a third-party repository attributes to Table II of the authors' 2023 journal
+  # paper (not checked against the primary source). With coupling[j, i] = w_ji, the strong weight must come
+  # from the TAIL-side neighbour for link i+1 to lag link i by about 60 deg (a head-to-tail wave that drives
+  # the snake forward); with the weights the other way round the wave runs tail to head.
+  tau_r: 0.7696
+  tau_a: 1.7728
+  a: 4.6062
+  b: 10.0355
+  w_head: 0.7844        # inhibition from oscillator i-1
+  w_tail: 8.8669        # inhibition from oscillator i+1
+  kf_min: 0.25          # period 0.9 s
+  kf_max: 1.0           # period 3.6 s (the period is proportional to K_f)
+  output_gain: 12.0     # chamber command = clip(gain psi, -1, 1); psi's amplitude is about 0.12
+
+obstacles:
+  enabled: true
+  rows: 3
+  cols: 3
+  spacing: 0.08         # m: the paper's "base distance", read as the free gap between cylinder surfaces. ASSUMPTION
+  radius: 0.02          # m (paper)
+  noise_std: 1.0        # the paper's N(0, 1) per coordinate ...
+  noise_clip: 0.01      # ... clipped to +-0.01 m (so nearly always +-0.01)
+  field_position: 0.5   # field centre at this fraction of the way from start to goal. ASSUMPTION
+
+goal:
+  distance: 1.5         # m
+  angle_min_deg: 0.0    # deviation angle U(min, max), to either side at random
+  angle_max_deg: 60.0
+  accept_radii: [0.3, 0.2, 0.1]   # l_k of the curriculum, m. ASSUMPTION
+  level: 0              # index of the accepting radius in force (the curriculum moves it)
+
+reward:                 # R = w_goal R_goal + w_att R_att + w_rep R_rep. ASSUMPTION: all constants
+  w_goal: 1.0
+  w_att: 1.0
+  w_rep: 1.0
+  k_att: 1.0
+  k_rep: 1.0e-6
+  rho_0: 0.06           # m from the cylinder surface
+
+event:
+  detection_distance: 0.08   # D, m from the head to the nearest cylinder surface. ASSUMPTION
+
+jam:
+  v0: 0.02              # m/s (paper)
+  jam_time: 0.3         # s (paper)
+  starvation_time: 0.9  # s jammed (paper)
+  missing_steps: 60     # steps (paper)

@@ -1,0 +1,374 @@
+"""Structured configs for every Hydra node, registered with Hydra's ConfigStore.
+
+The YAML files under ``configs/`` hold the values (and the reasons for them); these dataclasses hold the
+types and the checks. OmegaConf rejects a wrong type when a config is composed; ``__post_init__`` checks
+values when the config is turned into objects (``to_object``), which every entry point and ``make_env`` do.
+A failed check raises :class:`ConfigError`, whose one-line message names the field and the allowed values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+STAGES = ("pipeline", "pretrain", "vanilla", "fictitious_play", "single_player", "evaluate")
+SCENARIOS = ("free", "train", "test")
+ACTUATIONS = ("cpg", "direct")
+PLAYERS = ("R2", "C1")
+
+
+class ConfigError(ValueError):
+    """A config value outside its allowed range; the message names the field."""
+
+
+def _check(condition: bool, name: str, allowed: str, value: Any) -> None:
+    if not condition:
+        raise ConfigError(f"{name}={value!r} is invalid: allowed {allowed}")
+
+
+def _positive(name: str, value: float) -> None:
+    _check(isinstance(value, (int, float)) and value > 0, name, "a number > 0", value)
+
+
+def _non_negative(name: str, value: float) -> None:
+    _check(isinstance(value, (int, float)) and value >= 0, name, "a number >= 0", value)
+
+
+@dataclass
+class PneumaticsConfig:
+    """Chamber model: first-order pressure lag, saturating pressure-to-torque map, pressure noise."""
+
+    lag: float = 0.08  # s, pressure time constant
+    max_torque: float = 0.2  # N m on each hinge of a link at full pressure
+    saturation: float = 2.0  # shape of tanh(s p) / tanh(s): larger saturates earlier
+    noise_std: float = 0.03  # std of the pressure noise, in units of full pressure
+
+    def __post_init__(self) -> None:
+        _positive("robot.pneumatics.lag", self.lag)
+        _positive("robot.pneumatics.max_torque", self.max_torque)
+        _positive("robot.pneumatics.saturation", self.saturation)
+        _non_negative("robot.pneumatics.noise_std", self.noise_std)
+
+
+@dataclass
+class RobotConfig:
+    """Geometry, mass, joints and wheels of the n-link soft snake."""
+
+    n_links: int = 4
+    segments_per_link: int = 2
+    link_length: float = 0.10
+    body_length: float = 0.06
+    body_width: float = 0.04
+    body_height: float = 0.03
+    body_mass: float = 0.10
+    link_mass: float = 0.04
+    bend_stiffness: float = 0.5  # N m / rad per hinge
+    bend_damping: float = 0.02  # N m s / rad per hinge
+    armature: float = 0.0005
+    wheel_radius: float = 0.012
+    wheel_friction: float = 1.0
+    wheel_damping: float = 0.0001
+    pneumatics: PneumaticsConfig = field(default_factory=PneumaticsConfig)
+
+    def __post_init__(self) -> None:
+        _check(isinstance(self.n_links, int) and self.n_links >= 4, "robot.n_links", "an integer >= 4", self.n_links)
+        _check(
+            isinstance(self.segments_per_link, int) and self.segments_per_link >= 1,
+            "robot.segments_per_link",
+            "an integer >= 1",
+            self.segments_per_link,
+        )
+        for name in ("link_length", "body_length", "body_width", "body_height", "body_mass", "link_mass",
+                     "bend_stiffness", "wheel_radius", "wheel_friction"):
+            _positive(f"robot.{name}", getattr(self, name))
+        for name in ("bend_damping", "armature", "wheel_damping"):
+            _non_negative(f"robot.{name}", getattr(self, name))
+
+
+@dataclass
+class CPGConfig:
+    """Matsuoka oscillator chain (eq. 2); the values' sources are in configs/env/base.yaml."""
+
+    tau_r: float = 0.7696
+    tau_a: float = 1.7728
+    a: float = 4.6062
+    b: float = 10.0355
+    w_head: float = 0.7844
+    w_tail: float = 8.8669
+    kf_min: float = 0.25
+    kf_max: float = 1.0
+    output_gain: float = 12.0
+
+    def __post_init__(self) -> None:
+        for name in ("tau_r", "tau_a", "a", "b", "kf_min", "kf_max", "output_gain"):
+            _positive(f"cpg.{name}", getattr(self, name))
+        _non_negative("cpg.w_head", self.w_head)
+        _non_negative("cpg.w_tail", self.w_tail)
+        _check(self.kf_min <= self.kf_max, "cpg.kf_min", f"a value <= cpg.kf_max ({self.kf_max})", self.kf_min)
+
+
+@dataclass
+class ObstacleConfig:
+    enabled: bool = True
+    rows: int = 3
+    cols: int = 3
+    spacing: float = 0.08
+    radius: float = 0.02
+    noise_std: float = 1.0
+    noise_clip: float = 0.01
+    field_position: float = 0.5
+
+    def __post_init__(self) -> None:
+        _check(isinstance(self.rows, int) and self.rows >= 1, "obstacles.rows", "an integer >= 1", self.rows)
+        _check(isinstance(self.cols, int) and self.cols >= 1, "obstacles.cols", "an integer >= 1", self.cols)
+        _positive("obstacles.spacing", self.spacing)
+        _positive("obstacles.radius", self.radius)
+        _non_negative("obstacles.noise_std", self.noise_std)
+        _non_negative("obstacles.noise_clip", self.noise_clip)
+        _check(0.0 < self.field_position < 1.0, "obstacles.field_position", "a number in (0, 1)", self.field_position)
+
+
+@dataclass
+class GoalConfig:
+    distance: float = 1.5
+    angle_min_deg: float = 0.0
+    angle_max_deg: float = 60.0
+    accept_radii: list[float] = field(default_factory=lambda: [0.3, 0.2, 0.1])
+    level: int = 0
+
+    def __post_init__(self) -> None:
+        _positive("goal.distance", self.distance)
+        _check(0 <= self.angle_min_deg <= self.angle_max_deg <= 180, "goal.angle_min_deg/angle_max_deg",
+               "0 <= angle_min_deg <= angle_max_deg <= 180", (self.angle_min_deg, self.angle_max_deg))
+        radii = list(self.accept_radii)
+        _check(len(radii) >= 1 and all(r > 0 for r in radii), "goal.accept_radii", "a non-empty list of numbers > 0",
+               radii)
+        _check(all(a > b for a, b in zip(radii, radii[1:])), "goal.accept_radii", "a strictly decreasing list", radii)
+        _check(isinstance(self.level, int) and 0 <= self.level < len(radii), "goal.level",
+               f"an integer in [0, {len(radii) - 1}]", self.level)
+
+
+@dataclass
+class RewardConfig:
+    w_goal: float = 1.0
+    w_att: float = 1.0
+    w_rep: float = 1.0
+    k_att: float = 1.0
+    k_rep: float = 1.0e-6
+    rho_0: float = 0.06
+
+    def __post_init__(self) -> None:
+        for name in ("w_goal", "w_att", "w_rep", "k_att", "k_rep"):
+            _non_negative(f"reward.{name}", getattr(self, name))
+        _positive("reward.rho_0", self.rho_0)
+
+
+@dataclass
+class EventConfig:
+    detection_distance: float = 0.08
+
+    def __post_init__(self) -> None:
+        _non_negative("event.detection_distance", self.detection_distance)
+
+
+@dataclass
+class JamConfig:
+    v0: float = 0.02
+    jam_time: float = 0.3
+    starvation_time: float = 0.9
+    missing_steps: int = 60
+
+    def __post_init__(self) -> None:
+        _positive("jam.v0", self.v0)
+        _positive("jam.jam_time", self.jam_time)
+        _positive("jam.starvation_time", self.starvation_time)
+        _check(isinstance(self.missing_steps, int) and self.missing_steps >= 1, "jam.missing_steps",
+               "an integer >= 1", self.missing_steps)
+
+
+@dataclass
+class EnvConfig:
+    scenario: str = "free"
+    actuation: str = "cpg"
+    control_dt: float = 0.1
+    physics_dt: float = 0.01
+    episode_steps: int = 1000
+    num_threads: int = 2
+    contact_scale: float = 1.0  # N: f is observed as tanh(f / contact_scale)
+    obstacle_sensing_range: float = 1.0  # m: d_o is clipped to this in the observation
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    cpg: CPGConfig = field(default_factory=CPGConfig)
+    obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
+    goal: GoalConfig = field(default_factory=GoalConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    event: EventConfig = field(default_factory=EventConfig)
+    jam: JamConfig = field(default_factory=JamConfig)
+
+    def __post_init__(self) -> None:
+        _check(self.scenario in SCENARIOS, "env.scenario", "|".join(SCENARIOS), self.scenario)
+        _check(self.actuation in ACTUATIONS, "env.actuation", "|".join(ACTUATIONS), self.actuation)
+        _positive("env.physics_dt", self.physics_dt)
+        _positive("env.control_dt", self.control_dt)
+        ratio = self.control_dt / self.physics_dt
+        _check(abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1, "env.control_dt",
+               f"a positive multiple of env.physics_dt ({self.physics_dt})", self.control_dt)
+        _check(isinstance(self.episode_steps, int) and self.episode_steps >= 1, "env.episode_steps",
+               "an integer >= 1", self.episode_steps)
+        _check(isinstance(self.num_threads, int) and self.num_threads >= 1, "env.num_threads", "an integer >= 1",
+               self.num_threads)
+        _positive("env.contact_scale", self.contact_scale)
+        _positive("env.obstacle_sensing_range", self.obstacle_sensing_range)
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.control_dt / self.physics_dt))
+
+
+@dataclass
+class MixingConfig:
+    w1: float = 0.5
+    w2: float = 0.5
+
+    def __post_init__(self) -> None:
+        _check(0 < self.w1 < 1, "controller.mixing.w1", "a number in (0, 1)", self.w1)
+        _check(0 < self.w2 < 1, "controller.mixing.w2", "a number in (0, 1)", self.w2)
+        _check(abs(self.w1 + self.w2 - 1) < 1e-6, "controller.mixing.w1+w2", "w1 + w2 == 1", self.w1 + self.w2)
+
+
+@dataclass
+class ControllerConfig:
+    name: str = "contact_aware"
+    hidden: int = 128
+    layers: int = 4  # linear layers per network: 3 hidden of `hidden` units and the output layer
+    kf_options: list[float] = field(default_factory=lambda: [0.25, 0.5, 1.0])
+    init_log_std: float = -0.5
+    mixing: MixingConfig = field(default_factory=MixingConfig)
+
+    def __post_init__(self) -> None:
+        names = ("contact_aware", "ppoc_cpg", "vanilla_ppo")
+        _check(self.name in names, "controller.name", "|".join(names), self.name)
+        _check(isinstance(self.hidden, int) and self.hidden >= 1, "controller.hidden", "an integer >= 1", self.hidden)
+        _check(isinstance(self.layers, int) and self.layers >= 2, "controller.layers", "an integer >= 2", self.layers)
+        _check(len(self.kf_options) >= 1 and all(k > 0 for k in self.kf_options), "controller.kf_options",
+               "a non-empty list of numbers > 0", list(self.kf_options))
+
+
+@dataclass
+class PPOConfig:
+    """Hyperparameters of one PPO/PPOC learner."""
+
+    lr: float = 3.0e-4
+    gamma: float = 0.99
+    lmbda: float = 0.95
+    clip_epsilon: float = 0.2
+    entropy_coef: float = 0.001
+    critic_coef: float = 0.5
+    epochs: int = 4
+    minibatch_size: int = 1024
+    max_grad_norm: float = 0.5
+    deliberation_cost: float = 0.01  # PPOC: the margin added to the termination advantage
+    termination_reg: float = 0.01  # PPOC: beta's regulariser toward staying in the option
+    option_entropy_coef: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("lr", "clip_epsilon", "max_grad_norm"):
+            _positive(f"algo.ppo.{name}", getattr(self, name))
+        _check(0 < self.gamma <= 1, "algo.ppo.gamma", "a number in (0, 1]", self.gamma)
+        _check(0 <= self.lmbda <= 1, "algo.ppo.lmbda", "a number in [0, 1]", self.lmbda)
+        _check(isinstance(self.epochs, int) and self.epochs >= 1, "algo.ppo.epochs", "an integer >= 1", self.epochs)
+        _check(isinstance(self.minibatch_size, int) and self.minibatch_size >= 1, "algo.ppo.minibatch_size",
+               "an integer >= 1", self.minibatch_size)
+
+
+@dataclass
+class FictitiousPlayConfig:
+    """Algorithm 1: macro-iterations, stopping thresholds and phase budgets."""
+
+    max_rounds: int = 6  # N
+    epsilon: float = 10.0  # |V^i - V^{i-1}| that stops the loop
+    phase_epsilon: list[float] = field(default_factory=lambda: [1.0, 1.0])  # per player (R2, C1)
+    phase_patience: int = 3  # iterations whose reward change must stay below the phase epsilon
+    phase_budget_frames: list[int] = field(default_factory=lambda: [200_000, 200_000])  # per player (R2, C1)
+    first_player: str = "R2"
+    eval_frames: int = 40_000
+
+    def __post_init__(self) -> None:
+        _check(isinstance(self.max_rounds, int) and self.max_rounds >= 1, "algo.fp.max_rounds", "an integer >= 1",
+               self.max_rounds)
+        _non_negative("algo.fp.epsilon", self.epsilon)
+        _check(self.first_player in PLAYERS, "algo.fp.first_player", "|".join(PLAYERS), self.first_player)
+        _check(len(self.phase_epsilon) == 2, "algo.fp.phase_epsilon", "a list of 2 numbers (R2, C1)",
+               list(self.phase_epsilon))
+        _check(len(self.phase_budget_frames) == 2 and all(b > 0 for b in self.phase_budget_frames),
+               "algo.fp.phase_budget_frames", "a list of 2 integers > 0 (R2, C1)", list(self.phase_budget_frames))
+
+
+@dataclass
+class AlgoConfig:
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    fp: FictitiousPlayConfig = field(default_factory=FictitiousPlayConfig)
+    curriculum_success: float = 0.8  # success rate over a window that moves goal.level one step smaller
+
+
+@dataclass
+class BudgetConfig:
+    """How much compute a run gets; `smoke` is for tests, `paper` makes the results."""
+
+    num_envs: int = 32
+    frames_per_batch: int = 4096
+    pretrain_frames: int = 2_000_000
+    vanilla_frames: int = 2_000_000
+    checkpoint_every: int = 10
+    eval_tests: int = 100
+
+    def __post_init__(self) -> None:
+        for name in ("num_envs", "frames_per_batch", "pretrain_frames", "vanilla_frames", "checkpoint_every",
+                     "eval_tests"):
+            value = getattr(self, name)
+            _check(isinstance(value, int) and value >= 1, f"budget.{name}", "an integer >= 1", value)
+        _check(self.frames_per_batch % self.num_envs == 0, "budget.frames_per_batch",
+               f"a multiple of budget.num_envs ({self.num_envs})", self.frames_per_batch)
+
+
+@dataclass
+class Config:
+    seed: int = 0
+    stage: str = "pipeline"
+    run_dir: Optional[str] = None  # default: Hydra's output directory
+    device: str = "cpu"
+    env: EnvConfig = MISSING
+    controller: ControllerConfig = MISSING
+    algo: AlgoConfig = MISSING
+    budget: BudgetConfig = MISSING
+    # free-form inputs of the evaluation/record scripts
+    tests: Optional[int] = None
+    out: Optional[str] = None
+
+    def __post_init__(self) -> None:
+        _check(self.stage in STAGES, "stage", "|".join(STAGES), self.stage)
+        _check(isinstance(self.seed, int) and self.seed >= 0, "seed", "an integer >= 0", self.seed)
+
+
+def register() -> None:
+    """Register the schemas; each YAML node names its schema in its defaults list."""
+    cs = ConfigStore.instance()
+    cs.store(name="config_schema", node=Config)
+    cs.store(group="env", name="env_schema", node=EnvConfig)
+    cs.store(group="controller", name="controller_schema", node=ControllerConfig)
+    cs.store(group="algo", name="algo_schema", node=AlgoConfig)
+    cs.store(group="budget", name="budget_schema", node=BudgetConfig)
+
+
+def to_object(cfg: DictConfig | Any, schema: type | None = None) -> Any:
+    """Turn a (possibly untyped) DictConfig into checked dataclass objects; raises ConfigError."""
+    if isinstance(cfg, DictConfig):
+        if schema is not None:
+            cfg = OmegaConf.merge(OmegaConf.structured(schema), cfg)
+        return OmegaConf.to_object(cfg)
+    return cfg
+
+
+register()

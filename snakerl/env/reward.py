@@ -1,0 +1,46 @@
+"""The shared artificial-potential-field reward of Section III-D, batched in numpy.
+
+R = w_goal R_goal + w_att R_att + w_rep R_rep, with R_att = v . F_att, R_rep = v . F_rep (FIRAS) and
+R_goal = cos(theta_g) sum_k 1/l_k 1(rho_g < l_k) over the accepting radii up to the current level.
+The obstacle distance rho_i is measured from the head to the cylinder's surface, so the field grows as the
+head nears contact instead of at the cylinder's axis.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+MIN_RHO = 0.005  # m: the FIRAS field is capped at this surface distance so contact gives a finite cost
+
+from snakerl.config import RewardConfig
+
+
+def attractive_force(p: np.ndarray, goal: np.ndarray, k_att: float) -> np.ndarray:
+    return -k_att * (p - goal)
+
+
+def repulsive_force(p: np.ndarray, obstacles: np.ndarray, radius: float, k_rep: float, rho_0: float) -> np.ndarray:
+    """Sum of FIRAS forces on points p [N, 2] from obstacles [N, M, 2]; pushes away from each obstacle."""
+    if obstacles.shape[1] == 0:
+        return np.zeros_like(p)
+    diff = p[:, None, :] - obstacles
+    centre = np.linalg.norm(diff, axis=-1)
+    rho = np.maximum(centre - radius, MIN_RHO)
+    gain = np.where(rho <= rho_0, k_rep * (1.0 / rho - 1.0 / rho_0) / rho**2, 0.0)
+    return (gain[..., None] * diff / np.maximum(centre, 1e-9)[..., None]).sum(axis=1)
+
+
+def goal_reward(rho_g: np.ndarray, theta_g: np.ndarray, radii: np.ndarray, level: np.ndarray) -> np.ndarray:
+    """cos(theta_g) * sum over k <= level of 1/l_k where rho_g < l_k."""
+    k = np.arange(len(radii))
+    inside = (rho_g[:, None] < radii[None, :]) & (k[None, :] <= level[:, None])
+    return np.cos(theta_g) * (inside / radii[None, :]).sum(axis=1)
+
+
+def apf_reward(cfg: RewardConfig, p, v, goal, obstacles, radius, rho_g, theta_g, radii, level, reached):
+    """Returns (total, r_goal, r_att, r_rep), each [N]; R_goal is paid on the step the goal is reached."""
+    r_att = (v * attractive_force(p, goal, cfg.k_att)).sum(axis=1)
+    r_rep = (v * repulsive_force(p, obstacles, radius, cfg.k_rep, cfg.rho_0)).sum(axis=1)
+    r_goal = np.where(reached, goal_reward(rho_g, theta_g, radii, level), 0.0)
+    total = cfg.w_goal * r_goal + cfg.w_att * r_att + cfg.w_rep * r_rep
+    return total, r_goal, r_att, r_rep

@@ -1,0 +1,282 @@
+"""SnakeEnv: a TorchRL EnvBase holding N soft snakes in one batch.
+
+One step: the action (tonic inputs u^e for the n links and K_f, or n chamber commands when
+``actuation: direct``) is held for ``control_dt``. The CPG output and the chamber torques for the whole
+window are computed first for all snakes in torch; then MuJoCo steps all snakes on a thread pool; then the
+sensors, the task rules and the APF reward are evaluated in numpy and written to the TensorDict.
+
+Observation zeta (Section III-B), for n links: rho_g, d(rho_g)/dt, theta_g, d(theta_g)/dt (zeta_1:4);
+kappa_1..n (zeta_5:8); the previous C1 outputs (zeta_9:14: C1's n raw tonic actions a1, its option index,
+its termination probability), which the env copies from the ``c1_feedback`` entry the policy writes into
+the step's input (zeros at a reset, option -1 meaning "none yet"); the contact vector f squashed by
+tanh(f / contact_scale) (zeta_15:24); distance and head-frame angle to the nearest obstacle surface
+(zeta_25:26). ``state`` is s = zeta_1:8.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from snakerl.config import EnvConfig, to_object
+from snakerl.cpg import MatsuokaCPG
+from snakerl.env import reward as apf
+from snakerl.env.task import FAILURE_NONE, TaskState, obstacle_field, sample_goals, update_rules, wrap_angle
+from snakerl.robot.batch import BatchPhysics
+from snakerl.robot.builder import build_snake, contact_vector
+from snakerl.robot.pneumatics import Pneumatics
+
+DTYPE = torch.float32
+FLAG_KEYS = ("event", "jammed", "goal_reached", "diverged")
+VECTOR_KEYS = ("observation", "state", "contact_force", "obstacle", "curvature", "cpg_output", "head_position",
+               "head_velocity", "goal_position", "tonic_input", "kf", "r_goal", "r_att", "r_rep")
+
+
+def c1_feedback_size(n_links: int) -> int:
+    """C1's outputs echoed in zeta_9:14: n raw tonic actions, the option index, the termination probability."""
+    return n_links + 2
+
+
+def observation_size(n_links: int) -> int:
+    return 4 + n_links + c1_feedback_size(n_links) + 2 * (n_links + 1) + 2
+
+
+def heading_of(qpos: np.ndarray) -> np.ndarray:
+    """Yaw of the head from its free-joint quaternion (w, x, y, z)."""
+    w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+class SnakeEnv(EnvBase):
+    """A batch of ``num_envs`` soft snakes in the scenario that ``cfg`` describes."""
+
+    batch_locked = True
+
+    def __init__(self, cfg: EnvConfig, num_envs: int = 1, seed: int = 0):
+        super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
+        self.cfg = cfg
+        self.n = cfg.robot.n_links
+        self.num_envs = num_envs
+        self.snake = build_snake(cfg)
+        self.physics = BatchPhysics(self.snake, num_envs, cfg.num_threads)
+        self.cpg = MatsuokaCPG(cfg.cpg, self.n)
+        self.pneumatics = Pneumatics(cfg.robot.pneumatics, cfg.physics_dt)
+        self.radii = np.asarray(cfg.goal.accept_radii, dtype=np.float64)
+        self.divergence_count = 0
+        self._make_specs()
+        self._set_seed(seed)
+        self._allocate()
+
+    # ------------------------------------------------------------------ specs
+    def _make_specs(self) -> None:
+        n, b = self.n, self.batch_size
+        c = self.cfg.cpg
+        if self.cfg.actuation == "cpg":
+            low = torch.cat((torch.zeros(n), torch.tensor([c.kf_min]))).expand(*b, n + 1)
+            high = torch.cat((torch.ones(n), torch.tensor([c.kf_max]))).expand(*b, n + 1)
+            self.action_spec = Bounded(low=low.clone(), high=high.clone(), shape=(*b, n + 1), dtype=DTYPE)
+        else:
+            self.action_spec = Bounded(low=-1.0, high=1.0, shape=(*b, n), dtype=DTYPE)
+        sizes = {"observation": observation_size(n), "state": 4 + n, "contact_force": 2 * (n + 1), "obstacle": 2,
+                 "curvature": n, "cpg_output": n, "head_position": 2, "head_velocity": 2, "goal_position": 2,
+                 "tonic_input": n, "kf": 1, "r_goal": 1, "r_att": 1, "r_rep": 1}
+        spec = {k: Unbounded(shape=(*b, sizes[k]), dtype=DTYPE) for k in VECTOR_KEYS}
+        spec.update({k: Binary(n=1, shape=(*b, 1), dtype=torch.bool) for k in FLAG_KEYS})
+        spec["failure"] = Categorical(3, shape=(*b, 1), dtype=torch.int64)
+        spec["c1_feedback"] = Unbounded(shape=(*b, c1_feedback_size(n)), dtype=DTYPE)
+        self.observation_spec = Composite(spec, shape=b)
+        self.state_spec = Composite(c1_feedback=Unbounded(shape=(*b, c1_feedback_size(n)), dtype=DTYPE), shape=b)
+        self.reward_spec = Unbounded(shape=(*b, 1), dtype=DTYPE)
+        self.done_spec = Composite(
+            done=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
+            terminated=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
+            truncated=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
+            shape=b,
+        )
+
+    def _set_seed(self, seed: int | None) -> None:
+        seed = 0 if seed is None else int(seed)
+        self.rng = np.random.default_rng(seed)
+        self.torch_rng = torch.Generator().manual_seed(seed)
+
+    def _allocate(self) -> None:
+        n, N = self.n, self.num_envs
+        self.task = TaskState.zeros(N, self.cfg.goal.level)
+        self.cpg_state = self.cpg.initial_state(N, self.torch_rng)
+        self.pressure = torch.zeros(N, 2, n, dtype=torch.float64)
+        self.position = np.zeros((N, 2))
+        self.heading = np.zeros(N)
+        self.rho = np.zeros(N)
+        self.theta = np.zeros(N)
+        self.obstacles = np.zeros((N, self.snake.n_obstacles, 2))
+        self.feedback = np.zeros((N, c1_feedback_size(n)))
+        self.feedback[:, n] = -1.0
+
+    # ------------------------------------------------------------------ curriculum
+    def set_level(self, level: int) -> None:
+        """Curriculum: the accepting radius index used from the next task on."""
+        if not 0 <= level < len(self.radii):
+            raise ValueError(f"level={level} is invalid: allowed 0..{len(self.radii) - 1}")
+        self.task.level[:] = level
+
+    # ------------------------------------------------------------------ task plumbing
+    def _new_tasks(self, mask: np.ndarray) -> None:
+        """Sample a goal and an obstacle field for the snakes in ``mask`` from their current pose."""
+        if not mask.any():
+            return
+        goals = sample_goals(self.cfg, self.position[mask], self.heading[mask], self.rng)
+        self.task.goal[mask] = goals
+        self.task.jam_timer[mask] = 0.0
+        self.task.starve_timer[mask] = 0.0
+        self.task.miss_count[mask] = 0
+        self.task.task_steps[mask] = 0
+        if self.snake.n_obstacles:
+            field = obstacle_field(self.cfg, self.position[mask], goals, self.rng)
+            self.obstacles[mask] = field
+            self.physics.obstacles[mask, :, :2] = field
+            self.physics.obstacles[mask, :, 2] = 0.0
+        rho, theta = self._goal_geometry()
+        self.rho[mask], self.theta[mask] = rho[mask], theta[mask]
+
+    def _goal_geometry(self) -> tuple[np.ndarray, np.ndarray]:
+        to_goal = self.task.goal - self.position
+        rho = np.linalg.norm(to_goal, axis=1)
+        theta = wrap_angle(np.arctan2(to_goal[:, 1], to_goal[:, 0]) - self.heading)
+        return rho, theta
+
+    def _nearest_obstacle(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.snake.n_obstacles == 0:
+            return np.full(self.num_envs, np.inf), np.zeros(self.num_envs)
+        diff = self.obstacles - self.position[:, None, :]
+        dist = np.linalg.norm(diff, axis=-1) - self.cfg.obstacles.radius
+        j = dist.argmin(axis=1)
+        rows = np.arange(self.num_envs)
+        angle = wrap_angle(np.arctan2(diff[rows, j, 1], diff[rows, j, 0]) - self.heading)
+        return np.maximum(dist[rows, j], 0.0), angle
+
+    def _reset_snakes(self, mask: np.ndarray) -> None:
+        self.physics.reset(mask)
+        count = int(mask.sum())
+        self.cpg_state[torch.from_numpy(mask)] = self.cpg.initial_state(count, self.torch_rng)
+        self.pressure[torch.from_numpy(mask)] = 0.0
+        qpos = self.physics.qpos
+        self.position[mask] = qpos[mask, :2]
+        self.heading[mask] = heading_of(qpos[mask])
+        self.task.steps[mask] = 0
+        self.feedback[mask] = 0.0
+        self.feedback[mask, self.n] = -1.0
+        self._new_tasks(mask)
+
+    # ------------------------------------------------------------------ EnvBase API
+    def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(self.num_envs).cpu().numpy().astype(bool)
+        else:
+            mask = np.ones(self.num_envs, dtype=bool)
+        self._reset_snakes(mask)
+        N, zeros, no = self.num_envs, np.zeros(self.num_envs), np.zeros(self.num_envs, dtype=bool)
+        out = self._observe(np.zeros((N, 4 * (self.n + 1))), np.zeros((N, self.n)), np.zeros((N, self.n)), zeros,
+                            zeros, np.zeros((N, 2)))
+        out.update(self._flags(no, no, np.zeros(N, dtype=np.int64), no))
+        out.update({"r_goal": zeros, "r_att": zeros, "r_rep": zeros,
+                    "tonic_input": np.full((self.num_envs, self.n), 0.5),
+                    "kf": np.full((self.num_envs, 1), self.cfg.cpg.kf_max)})
+        done = torch.zeros(self.num_envs, 1, dtype=torch.bool)
+        return self._to_tensordict(out, done=done, terminated=done.clone(), truncated=done.clone())
+
+    def _window_torques(self, action: torch.Tensor) -> tuple[np.ndarray, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Chamber torques [N, K, n] for the control window, plus (psi_end, u_e, kf)."""
+        k = self.cfg.substeps
+        act = action.to(torch.float64)
+        if self.cfg.actuation == "cpg":
+            u_e = act[:, : self.n].clamp(0.0, 1.0)
+            kf = act[:, self.n:].clamp(self.cfg.cpg.kf_min, self.cfg.cpg.kf_max)
+            self.cpg_state, psi = self.cpg.rollout(self.cpg_state, u_e, kf, k, self.cfg.physics_dt)
+            command = self.cfg.cpg.output_gain * psi
+            psi_end = psi[:, -1]
+        else:
+            u_e = torch.full((self.num_envs, self.n), 0.5, dtype=torch.float64)
+            kf = torch.full((self.num_envs, 1), float("nan"), dtype=torch.float64)
+            command = act.clamp(-1.0, 1.0).unsqueeze(1).expand(-1, k, -1)
+            psi_end = torch.zeros(self.num_envs, self.n, dtype=torch.float64)
+        self.pressure, torque = self.pneumatics.rollout(self.pressure, command, self.torch_rng)
+        return torque.numpy(), psi_end, u_e, kf
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get("action")
+        if not torch.isfinite(action).all():
+            raise ValueError("action contains NaN or inf: every entry must be finite")
+        if "c1_feedback" in tensordict.keys():
+            self.feedback = tensordict.get("c1_feedback").to(torch.float64).numpy().copy()
+        torque, psi_end, u_e, kf = self._window_torques(action)
+        touch, curvature_rad = self.physics.step(torque)
+        diverged = self.physics.diverged
+        dt = self.cfg.control_dt
+
+        qpos = self.physics.qpos
+        new_position = qpos[:, :2].copy()
+        velocity = (new_position - self.position) / dt
+        velocity[diverged] = 0.0
+        self.position, self.heading = new_position, heading_of(qpos)
+        rho, theta = self._goal_geometry()
+        rho_dot, theta_dot = (rho - self.rho) / dt, wrap_angle(theta - self.theta) / dt
+        self.rho, self.theta = rho, theta
+
+        level = self.task.level
+        reached = rho < self.radii[level]
+        total, r_goal, r_att, r_rep = apf.apf_reward(self.cfg.reward, self.position, velocity, self.task.goal,
+                                                     self.obstacles, self.cfg.obstacles.radius, rho, theta,
+                                                     self.radii, level, reached)
+        speed = np.linalg.norm(velocity, axis=1)
+        to_goal = (self.task.goal - self.position) / np.maximum(rho, 1e-9)[:, None]
+        head_contact = touch[:, :4].sum(axis=1) > 0
+        jammed, failure = update_rules(self.cfg, self.task, head_contact, speed, (velocity * to_goal).sum(1),
+                                       reached)
+        self.task.steps += 1
+        self.task.task_steps += 1
+        truncated = self.task.steps >= self.cfg.episode_steps
+
+        if diverged.any():
+            self.divergence_count += int(diverged.sum())
+            self._reset_snakes(diverged)
+            rho_dot[diverged] = theta_dot[diverged] = 0.0
+            total[diverged] = 0.0
+        self._new_tasks((reached | (failure != FAILURE_NONE)) & ~diverged)
+
+        out = self._observe(touch, curvature_rad, psi_end.numpy(), rho_dot, theta_dot, velocity)
+        out.update(self._flags(jammed, reached, failure, diverged))
+        out.update({"r_goal": r_goal, "r_att": r_att, "r_rep": r_rep, "tonic_input": u_e.numpy(), "kf": kf.numpy()})
+        out["reward"] = total
+        done = torch.from_numpy(truncated).unsqueeze(-1)
+        return self._to_tensordict(out, done=done, terminated=torch.zeros_like(done), truncated=done.clone())
+
+    # ------------------------------------------------------------------ outputs
+    def _observe(self, touch, curvature_rad, psi, rho_dot, theta_dot, velocity) -> dict:
+        kappa = curvature_rad / self.cfg.robot.link_length
+        f = contact_vector(touch)
+        d_o, angle_o = self._nearest_obstacle()
+        event = (np.linalg.norm(f, axis=1) > 0) | (d_o < self.cfg.event.detection_distance)
+        state = np.concatenate((np.stack((self.rho, rho_dot, self.theta, theta_dot), axis=1), kappa), axis=1)
+        obstacle = np.stack((np.minimum(d_o, self.cfg.obstacle_sensing_range), angle_o), axis=1)
+        observation = np.concatenate((state, self.feedback, np.tanh(f / self.cfg.contact_scale), obstacle), axis=1)
+        return {"observation": observation, "state": state, "contact_force": f, "obstacle": obstacle,
+                "curvature": kappa, "cpg_output": psi, "head_position": self.position.copy(),
+                "head_velocity": velocity, "goal_position": self.task.goal.copy(),
+                "c1_feedback": self.feedback.copy(), "event": event}
+
+    @staticmethod
+    def _flags(jammed, reached, failure, diverged) -> dict:
+        return {"jammed": jammed, "goal_reached": reached, "failure": failure, "diverged": diverged}
+
+    def _to_tensordict(self, out: dict, **done) -> TensorDictBase:
+        data = {}
+        for key, value in out.items():
+            t = torch.as_tensor(np.asarray(value))
+            if t.dim() == 1:
+                t = t.unsqueeze(-1)
+            data[key] = t.to(torch.bool if t.dtype == torch.bool else torch.int64 if key == "failure" else DTYPE)
+        data.update(done)
+        return TensorDict(data, batch_size=self.batch_size)

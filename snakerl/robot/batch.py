@@ -1,0 +1,88 @@
+"""N snakes stepped together through ``mujoco.rollout`` (C++ threads, no GIL).
+
+Each snake lives in its own world: the batch holds one full-physics state vector per snake plus its
+obstacle (mocap) positions, which travel in the rollout's control vector, so obstacles move at a reset
+without recompiling the model.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import mujoco.rollout
+import numpy as np
+
+from snakerl.robot.builder import PARKED, SnakeModel
+
+STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_POS
+QVEL_LIMIT = 200.0  # |qvel| above this (m/s or rad/s) counts as a divergence
+
+
+class BatchPhysics:
+    """States [N, nstate] and obstacle positions [N, n_obstacles, 3] of N snakes."""
+
+    def __init__(self, snake: SnakeModel, num_envs: int, num_threads: int):
+        self.snake = snake
+        self.model = snake.model
+        self.num_envs = num_envs
+        self.datas = [mujoco.MjData(self.model) for _ in range(num_threads)]
+        self.rollout = mujoco.rollout.Rollout(nthread=num_threads)
+        data = mujoco.MjData(self.model)
+        mujoco.mj_forward(self.model, data)
+        self.nstate = mujoco.mj_stateSize(self.model, STATE_SPEC)
+        self.initial_state = np.empty(self.nstate)
+        mujoco.mj_getState(self.model, data, self.initial_state, STATE_SPEC)
+        self.state = np.tile(self.initial_state, (num_envs, 1))
+        self.obstacles = np.tile(PARKED, (num_envs, snake.n_obstacles, 1))
+        self.qpos_slice = slice(1, 1 + self.model.nq)  # FULLPHYSICS = time, qpos, qvel, act, ...
+        self.qvel_slice = slice(1 + self.model.nq, 1 + self.model.nq + self.model.nv)
+        self._kin_data = data
+        self._models = [self.model] * num_envs
+        self._buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.diverged = np.zeros(num_envs, dtype=bool)
+
+    def reset(self, mask: np.ndarray) -> None:
+        self.state[mask] = self.initial_state
+
+    @property
+    def qpos(self) -> np.ndarray:
+        return self.state[:, self.qpos_slice]
+
+    @property
+    def qvel(self) -> np.ndarray:
+        return self.state[:, self.qvel_slice]
+
+    def step(self, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Step every snake through torques [N, K, n]; returns (touch mean [N, 4(n+1)], curvature rad [N, n]).
+
+        Snakes whose state turns non-finite or whose velocities explode are returned in ``self.diverged``
+        and left for the caller to reset.
+        """
+        n, k = torque.shape[:2]
+        if self._buffers is None or self._buffers[0].shape[1] != k:
+            self._buffers = (np.empty((n, k, self.nstate)), np.empty((n, k, self.model.nsensordata)),
+                             np.empty((n, k, self.model.nu + 3 * self.snake.n_obstacles)))
+        states, sensors, control = self._buffers
+        control[..., : self.model.nu] = torque
+        control[..., self.model.nu:] = self.obstacles.reshape(n, 1, -1)
+        self.rollout.rollout(self._models, self.datas, self.state, control, control_spec=CONTROL_SPEC,
+                             skip_checks=True, nstep=k, state=states, sensordata=sensors)
+        self.state = states[:, -1].copy()
+        bad = ~np.isfinite(self.state).all(axis=1) | (np.abs(self.qvel) > QVEL_LIMIT).any(axis=1)
+        bad |= ~np.isfinite(sensors).all(axis=(1, 2))
+        self.diverged = bad
+        touch = sensors[:, :, self.snake.touch_slice].mean(axis=1)
+        curvature = sensors[:, -1, self.snake.curvature_slice].copy()
+        if bad.any():
+            self.state[bad] = self.initial_state
+            touch[bad] = 0.0
+            curvature[bad] = 0.0
+        return touch, curvature
+
+    def body_positions(self, index: int) -> np.ndarray:
+        """World positions [nbody, 3] of snake ``index``'s bodies (for recordings, not the hot path)."""
+        d = self._kin_data
+        mujoco.mj_setState(self.model, d, self.state[index], STATE_SPEC)
+        d.mocap_pos[:] = self.obstacles[index]
+        mujoco.mj_kinematics(self.model, d)
+        return d.xpos.copy()
