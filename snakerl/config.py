@@ -47,10 +47,10 @@ class PneumaticsConfig:
     noise_std: float = 0.03  # std of the pressure noise, in units of full pressure
 
     def __post_init__(self) -> None:
-        _positive("robot.pneumatics.lag", self.lag)
-        _positive("robot.pneumatics.max_torque", self.max_torque)
-        _positive("robot.pneumatics.saturation", self.saturation)
-        _non_negative("robot.pneumatics.noise_std", self.noise_std)
+        _positive("env.robot.pneumatics.lag", self.lag)
+        _positive("env.robot.pneumatics.max_torque", self.max_torque)
+        _positive("env.robot.pneumatics.saturation", self.saturation)
+        _non_negative("env.robot.pneumatics.noise_std", self.noise_std)
 
 
 @dataclass
@@ -74,18 +74,18 @@ class RobotConfig:
     pneumatics: PneumaticsConfig = field(default_factory=PneumaticsConfig)
 
     def __post_init__(self) -> None:
-        _check(isinstance(self.n_links, int) and self.n_links >= 4, "robot.n_links", "an integer >= 4", self.n_links)
+        _check(isinstance(self.n_links, int) and self.n_links >= 4, "env.robot.n_links", "an integer >= 4", self.n_links)
         _check(
             isinstance(self.segments_per_link, int) and self.segments_per_link >= 1,
-            "robot.segments_per_link",
+            "env.robot.segments_per_link",
             "an integer >= 1",
             self.segments_per_link,
         )
         for name in ("link_length", "body_length", "body_width", "body_height", "body_mass", "link_mass",
                      "bend_stiffness", "wheel_radius", "wheel_friction"):
-            _positive(f"robot.{name}", getattr(self, name))
+            _positive(f"env.robot.{name}", getattr(self, name))
         for name in ("bend_damping", "armature", "wheel_damping"):
-            _non_negative(f"robot.{name}", getattr(self, name))
+            _non_negative(f"env.robot.{name}", getattr(self, name))
 
 
 @dataclass
@@ -104,10 +104,10 @@ class CPGConfig:
 
     def __post_init__(self) -> None:
         for name in ("tau_r", "tau_a", "a", "b", "kf_min", "kf_max", "output_gain"):
-            _positive(f"cpg.{name}", getattr(self, name))
-        _non_negative("cpg.w_head", self.w_head)
-        _non_negative("cpg.w_tail", self.w_tail)
-        _check(self.kf_min <= self.kf_max, "cpg.kf_min", f"a value <= cpg.kf_max ({self.kf_max})", self.kf_min)
+            _positive(f"env.cpg.{name}", getattr(self, name))
+        _non_negative("env.cpg.w_head", self.w_head)
+        _non_negative("env.cpg.w_tail", self.w_tail)
+        _check(self.kf_min <= self.kf_max, "env.cpg.kf_min", f"a value <= env.cpg.kf_max ({self.kf_max})", self.kf_min)
 
 
 @dataclass
@@ -122,13 +122,13 @@ class ObstacleConfig:
     field_position: float = 0.5
 
     def __post_init__(self) -> None:
-        _check(isinstance(self.rows, int) and self.rows >= 1, "obstacles.rows", "an integer >= 1", self.rows)
-        _check(isinstance(self.cols, int) and self.cols >= 1, "obstacles.cols", "an integer >= 1", self.cols)
-        _positive("obstacles.spacing", self.spacing)
-        _positive("obstacles.radius", self.radius)
-        _non_negative("obstacles.noise_std", self.noise_std)
-        _non_negative("obstacles.noise_clip", self.noise_clip)
-        _check(0.0 < self.field_position < 1.0, "obstacles.field_position", "a number in (0, 1)", self.field_position)
+        _check(isinstance(self.rows, int) and self.rows >= 1, "env.obstacles.rows", "an integer >= 1", self.rows)
+        _check(isinstance(self.cols, int) and self.cols >= 1, "env.obstacles.cols", "an integer >= 1", self.cols)
+        _positive("env.obstacles.spacing", self.spacing)
+        _positive("env.obstacles.radius", self.radius)
+        _non_negative("env.obstacles.noise_std", self.noise_std)
+        _non_negative("env.obstacles.noise_clip", self.noise_clip)
+        _check(0.0 < self.field_position < 1.0, "env.obstacles.field_position", "a number in (0, 1)", self.field_position)
 
 
 @dataclass
@@ -140,14 +140,14 @@ class GoalConfig:
     level: int = 0
 
     def __post_init__(self) -> None:
-        _positive("goal.distance", self.distance)
-        _check(0 <= self.angle_min_deg <= self.angle_max_deg <= 180, "goal.angle_min_deg/angle_max_deg",
+        _positive("env.goal.distance", self.distance)
+        _check(0 <= self.angle_min_deg <= self.angle_max_deg <= 180, "env.goal.angle_min_deg/angle_max_deg",
                "0 <= angle_min_deg <= angle_max_deg <= 180", (self.angle_min_deg, self.angle_max_deg))
         radii = list(self.accept_radii)
-        _check(len(radii) >= 1 and all(r > 0 for r in radii), "goal.accept_radii", "a non-empty list of numbers > 0",
+        _check(len(radii) >= 1 and all(r > 0 for r in radii), "env.goal.accept_radii", "a non-empty list of numbers > 0",
                radii)
-        _check(all(a > b for a, b in zip(radii, radii[1:])), "goal.accept_radii", "a strictly decreasing list", radii)
-        _check(isinstance(self.level, int) and 0 <= self.level < len(radii), "goal.level",
+        _check(all(a > b for a, b in zip(radii, radii[1:])), "env.goal.accept_radii", "a strictly decreasing list", radii)
+        _check(isinstance(self.level, int) and 0 <= self.level < len(radii), "env.goal.level",
                f"an integer in [0, {len(radii) - 1}]", self.level)
 
 
@@ -162,8 +162,8 @@ class RewardConfig:
 
     def __post_init__(self) -> None:
         for name in ("w_goal", "w_att", "w_rep", "k_att", "k_rep"):
-            _non_negative(f"reward.{name}", getattr(self, name))
-        _positive("reward.rho_0", self.rho_0)
+            _non_negative(f"env.reward.{name}", getattr(self, name))
+        _positive("env.reward.rho_0", self.rho_0)
 
 
 @dataclass
@@ -171,7 +171,7 @@ class EventConfig:
     detection_distance: float = 0.08
 
     def __post_init__(self) -> None:
-        _non_negative("event.detection_distance", self.detection_distance)
+        _non_negative("env.event.detection_distance", self.detection_distance)
 
 
 @dataclass
@@ -182,10 +182,10 @@ class JamConfig:
     missing_steps: int = 60
 
     def __post_init__(self) -> None:
-        _positive("jam.v0", self.v0)
-        _positive("jam.jam_time", self.jam_time)
-        _positive("jam.starvation_time", self.starvation_time)
-        _check(isinstance(self.missing_steps, int) and self.missing_steps >= 1, "jam.missing_steps",
+        _positive("env.jam.v0", self.v0)
+        _positive("env.jam.jam_time", self.jam_time)
+        _positive("env.jam.starvation_time", self.starvation_time)
+        _check(isinstance(self.missing_steps, int) and self.missing_steps >= 1, "env.jam.missing_steps",
                "an integer >= 1", self.missing_steps)
 
 
@@ -344,8 +344,9 @@ class Config:
     algo: AlgoConfig = MISSING
     budget: BudgetConfig = MISSING
     # free-form inputs of the evaluation/record scripts
-    tests: Optional[int] = None
-    out: Optional[str] = None
+    tests: Optional[int] = None  # evaluate/record: number of tasks (default budget.eval_tests)
+    out: Optional[str] = None  # evaluate: metrics directory; record: the .rrd file
+    steps: Optional[int] = None  # record: control steps to record
 
     def __post_init__(self) -> None:
         _check(self.stage in STAGES, "stage", "|".join(STAGES), self.stage)
