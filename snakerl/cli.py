@@ -46,6 +46,20 @@ def fail(err: Exception) -> None:
     sys.exit(2)
 
 
+def scenario_envs() -> dict:
+    """EnvConfig of every scenario (free, train, test), each with this run's ``env.*`` overrides applied.
+
+    Uses Hydra's compose API inside the running app, so a sweep's env overrides reach every stage.
+    """
+    from hydra import compose
+    from hydra.core.hydra_config import HydraConfig
+
+    from snakerl.config import SCENARIOS
+
+    overrides = [o for o in HydraConfig.get().overrides.task if o.lstrip("+~").startswith("env.")]
+    return {name: to_object(compose("config", overrides=[f"env={name}", *overrides])).env for name in SCENARIOS}
+
+
 def run_dir(cfg: Config) -> Path:
     """The run directory: ``run_dir`` if set, else Hydra's output directory."""
     if cfg.run_dir:

@@ -244,7 +244,7 @@ class ControllerConfig:
     hidden: int = 128
     layers: int = 4  # linear layers per network: 3 hidden of `hidden` units and the output layer
     kf_options: list[float] = field(default_factory=lambda: [0.25, 0.5, 1.0])
-    init_log_std: float = -0.5
+    init_log_std: float = -1.0
     mixing: MixingConfig = field(default_factory=MixingConfig)
 
     def __post_init__(self) -> None:
@@ -269,8 +269,7 @@ class PPOConfig:
     epochs: int = 4
     minibatch_size: int = 1024
     max_grad_norm: float = 0.5
-    deliberation_cost: float = 0.01  # PPOC: the margin added to the termination advantage
-    termination_reg: float = 0.01  # PPOC: beta's regulariser toward staying in the option
+    deliberation_cost: float = 0.01  # PPOC: margin added to the option advantage in beta's gradient
     option_entropy_coef: float = 0.01
 
     def __post_init__(self) -> None:
@@ -321,12 +320,13 @@ class BudgetConfig:
     frames_per_batch: int = 4096
     pretrain_frames: int = 2_000_000
     vanilla_frames: int = 2_000_000
-    checkpoint_every: int = 10
+    checkpoint_every: int = 10  # iterations per segment; a checkpoint ends each segment
     eval_tests: int = 100
+    eval_max_steps: int = 1200  # control steps an evaluation task may take before it counts as failed
 
     def __post_init__(self) -> None:
         for name in ("num_envs", "frames_per_batch", "pretrain_frames", "vanilla_frames", "checkpoint_every",
-                     "eval_tests"):
+                     "eval_tests", "eval_max_steps"):
             value = getattr(self, name)
             _check(isinstance(value, int) and value >= 1, f"budget.{name}", "an integer >= 1", value)
         _check(self.frames_per_batch % self.num_envs == 0, "budget.frames_per_batch",

@@ -14,7 +14,6 @@ ppo:
   minibatch_size: 1024
   max_grad_norm: 0.5
   deliberation_cost: 0.01     # PPOC: margin that makes switching options cost something
-  termination_reg: 0.01
   option_entropy_coef: 0.01
 fp:
   max_rounds: 6               # N macro-iterations

@@ -1,10 +1,10 @@
-defaults:
-  - budget_schema
-  - _self_
-
-num_envs: 32
-frames_per_batch: 4096
-pretrain_frames: 2000000
-vanilla_frames: 2000000
-checkpoint_every: 10
-eval_tests: 100
+# @package _global_
+# The budget that makes the committed results (see README for the wall time on 2 cores).
+budget:
+  num_envs: 32
+  frames_per_batch: 4096
+  pretrain_frames: 2000000
+  vanilla_frames: 2000000
+  checkpoint_every: 10
+  eval_tests: 100
+  eval_max_steps: 1200

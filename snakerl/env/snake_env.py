@@ -44,6 +44,13 @@ def observation_size(n_links: int) -> int:
     return 4 + n_links + c1_feedback_size(n_links) + 2 * (n_links + 1) + 2
 
 
+def observation_scale(n_links: int) -> torch.Tensor:
+    """Typical magnitude of each zeta entry; policies divide by it so their inputs are O(1)."""
+    n = n_links
+    parts = [[1.5, 0.2, np.pi, 2.0], [10.0] * n, [2.0] * n, [2.0, 1.0], [1.0] * (2 * (n + 1)), [0.5, np.pi]]
+    return torch.tensor([v for part in parts for v in part], dtype=DTYPE)
+
+
 def heading_of(qpos: np.ndarray) -> np.ndarray:
     """Yaw of the head from its free-joint quaternion (w, x, y, z)."""
     w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]

@@ -1,0 +1,26 @@
+"""Evaluate the trained controllers of a run (or of every run in a sweep) on the test scenario: Table I.
+
+    python experiments/evaluate.py run_dir=results/paper tests=100 seed=0 out=results/paper
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from snakerl.cli import entry, scenario_envs  # noqa: E402
+from snakerl.config import ConfigError  # noqa: E402
+from snakerl.evaluation.runner import evaluate_run  # noqa: E402
+
+
+@entry
+def main(cfg, raw):
+    if not cfg.run_dir or not Path(cfg.run_dir).is_dir():
+        raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed an existing run or sweep directory")
+    evaluate_run(cfg, scenario_envs()["test"], Path(cfg.run_dir))
+
+
+if __name__ == "__main__":
+    main()

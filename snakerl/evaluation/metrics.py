@@ -1,0 +1,58 @@
+"""Table I metrics from per-test records, with seeded bootstrap 95% confidence intervals."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+PAPER_TABLE_I = {  # the paper's Table I, for comparison only
+    "obstacle_aware_ppoc_cpg": {"jam_ratio": 0.165, "avg_linear_velocity": 0.139, "success_rate": 0.91,
+                                "avg_time_per_goal": 36.1},
+    "obstacle_free_ppoc_cpg": {"jam_ratio": 0.235, "avg_linear_velocity": 0.124, "success_rate": 0.82,
+                               "avg_time_per_goal": 40.8},
+    "vanilla_ppo": {"jam_ratio": 0.279, "avg_linear_velocity": 0.093, "success_rate": 0.74,
+                    "avg_time_per_goal": 61.7},
+}
+METRICS = ("jam_ratio", "avg_linear_velocity", "success_rate", "avg_time_per_goal")
+BOOTSTRAP = 2000
+
+
+def _metrics(rec: dict, idx: np.ndarray) -> dict[str, float]:
+    duration = rec["duration_s"][idx].sum()
+    success = rec["success"][idx]
+    times = rec["duration_s"][idx][success]
+    return {
+        "jam_ratio": float(rec["jam_time_s"][idx].sum() / duration) if duration else float("nan"),
+        "avg_linear_velocity": float(rec["distance_m"][idx].sum() / duration) if duration else float("nan"),
+        "success_rate": float(success.mean()),
+        "avg_time_per_goal": float(times.mean()) if times.size else float("nan"),
+    }
+
+
+def summarise(rec: dict, seed: int = 0) -> dict:
+    """Jam ratio (jam time / task time), average speed (path length / task time), success rate and mean
+    time of the successful tasks, each with a 95% bootstrap interval over tests."""
+    n = rec["success"].shape[0]
+    point = _metrics(rec, np.arange(n))
+    rng = np.random.default_rng(seed)
+    samples = [_metrics(rec, rng.integers(0, n, n)) for _ in range(BOOTSTRAP)]
+    ci = {k: [float(np.nanpercentile([s[k] for s in samples], 2.5)),
+              float(np.nanpercentile([s[k] for s in samples], 97.5))] for k in METRICS}
+    failures = {name: int((rec["failure"] == code).sum()) for code, name in
+                ((1, "starvation"), (2, "missed"), (3, "timeout"))}
+    return point | {"tests": n, "ci95": ci, "failures": failures}
+
+
+def write_table(metrics: dict, path: Path, tests: int, seed: int, runs: int) -> None:
+    """Table I laid out as in the paper, our numbers (with 95% intervals) beside the paper's."""
+    lines = [f"Performance comparison: {tests} test tasks per controller (5x6 field, 2 m, 0-90 deg), seed {seed}"
+             + (f", mean over {runs} runs" if runs > 1 else ""), "",
+             "| Method | Jam ratio | Avg. linear velocity (m/s) | Success rate | Avg. time per goal (s) |",
+             "|---|---|---|---|---|"]
+    for name, m in metrics.items():
+        cells = [f"{m[k]:.3f} [{m['ci95'][k][0]:.3f}, {m['ci95'][k][1]:.3f}]" for k in METRICS]
+        lines.append(f"| {name} (ours) | " + " | ".join(cells) + " |")
+        if name in PAPER_TABLE_I:
+            lines.append(f"| {name} (paper) | " + " | ".join(f"{PAPER_TABLE_I[name][k]}" for k in METRICS) + " |")
+    path.write_text("\n".join(lines) + "\n")

@@ -1,0 +1,51 @@
+"""Controllers as TensorDict modules: C1 (option-critic), R2 (event-triggered), the tonic mixer, vanilla PPO.
+
+``build_controller`` composes what the collector runs: ``TensorDictSequential(C1, R2, mixer)`` for
+``contact_aware``, ``TensorDictSequential(C1, mixer)`` for ``ppoc_cpg`` and the vanilla actor for
+``vanilla_ppo``. Each player's raw action and log-probability stay under its own keys (``c1_*``, ``r2_*``),
+so either can learn while the other is frozen.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from torch import nn
+
+from snakerl.config import ControllerConfig, EnvConfig
+from snakerl.policies.c1 import C1ArrivalValue, OptionCriticC1
+from snakerl.policies.mixing import TonicMixer
+from snakerl.policies.r2 import make_r2
+from snakerl.policies.vanilla import make_vanilla
+
+
+@dataclass
+class Controller:
+    name: str
+    policy: TensorDictModuleBase
+    networks: dict[str, nn.Module]  # everything with parameters, by the name checkpoints use
+
+    def __getitem__(self, key: str) -> nn.Module:
+        return self.networks[key]
+
+
+def build_controller(cfg: ControllerConfig, env_cfg: EnvConfig) -> Controller:
+    n = env_cfg.robot.n_links
+    if cfg.name == "vanilla_ppo":
+        actor, critic = make_vanilla(n, cfg.hidden, cfg.layers)
+        return Controller(cfg.name, actor, {"vanilla_actor": actor, "vanilla_critic": critic})
+    c1 = OptionCriticC1(n, list(cfg.kf_options), cfg.hidden, cfg.layers, cfg.init_log_std)
+    networks: dict[str, nn.Module] = {"c1": c1}
+    use_r2 = cfg.name == "contact_aware"
+    mixer = TonicMixer(cfg.mixing.w1, cfg.mixing.w2, use_r2=use_r2)
+    if use_r2:
+        r2_actor, r2_critic = make_r2(n, cfg.hidden, cfg.layers)
+        networks.update(r2_actor=r2_actor, r2_critic=r2_critic)
+        policy = TensorDictSequential(c1, r2_actor, mixer)
+    else:
+        policy = TensorDictSequential(c1, mixer)
+    return Controller(cfg.name, policy, networks)
+
+
+__all__ = ["Controller", "build_controller", "C1ArrivalValue", "OptionCriticC1", "TonicMixer"]

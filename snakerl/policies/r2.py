@@ -1,0 +1,25 @@
+"""R2: the event-triggered regulator, a Gaussian policy over n raw tonic actions a2 from all of zeta.
+
+R2 samples every step (cheap), but the mixer uses a2 only where the env's ``event`` flag is set, and R2's
+policy loss counts only those steps (snakerl.training.learners).
+"""
+
+from __future__ import annotations
+
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.modules import IndependentNormal, NormalParamExtractor, ProbabilisticActor, ValueOperator
+
+from snakerl.env.snake_env import observation_scale
+from snakerl.policies.networks import scaled_mlp
+
+
+def make_r2(n_links: int, hidden: int, layers: int) -> tuple[ProbabilisticActor, ValueOperator]:
+    scale = observation_scale(n_links)
+    net = nn.Sequential(scaled_mlp(scale, 2 * n_links, hidden, layers), NormalParamExtractor())
+    module = TensorDictModule(net, in_keys=["observation"], out_keys=["r2_loc", "r2_scale"])
+    actor = ProbabilisticActor(module, in_keys={"loc": "r2_loc", "scale": "r2_scale"}, out_keys=["r2_action"],
+                               distribution_class=IndependentNormal, return_log_prob=True,
+                               log_prob_key="r2_log_prob")
+    critic = ValueOperator(scaled_mlp(scale, 1, hidden, layers), in_keys=["observation"], out_keys=["r2_value"])
+    return actor, critic

@@ -1,0 +1,109 @@
+"""One player's learner: GAE over the whole batch, then minibatch epochs of its loss, one optimiser.
+
+torchrl provides GAE, ClipPPOLoss, the replay buffer and its sampler; PPOC's loss is ours
+(snakerl.losses.ppoc). R2's policy term sees only the steps where the event triggered it (a boolean index on
+``event`` inside each minibatch); its critic, like every other critic here, learns from every step.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data.replay_buffers import SamplerWithoutReplacement
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from snakerl.config import PPOConfig
+from snakerl.losses.ppoc import PPOCLoss
+from snakerl.policies import C1ArrivalValue, Controller
+
+logging.getLogger("torchrl").setLevel(logging.WARNING)  # quiet the storage-initialised notices
+
+
+class Learner:
+    """Trains ``params`` with ``loss``; ``actor_mask`` names a boolean key restricting the policy terms."""
+
+    def __init__(self, name: str, loss: nn.Module, value_module: nn.Module, value_key: str, params: list,
+                 cfg: PPOConfig, actor_mask: str | None = None, critic_loss=None):
+        self.name = name
+        self.loss = loss
+        self.cfg = cfg
+        self.actor_mask = actor_mask
+        self.critic_loss = critic_loss
+        self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=value_module, average_gae=False)
+        self.gae.set_keys(value=value_key)
+        self.params = params
+        self.optimizer = torch.optim.Adam(params, lr=cfg.lr)
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        with torch.no_grad():
+            self.gae(batch)
+        flat = batch.reshape(-1)
+        adv = flat.get("advantage")
+        scope = flat.get(self.actor_mask).squeeze(-1) if self.actor_mask else torch.ones(adv.shape[0], dtype=bool)
+        if scope.sum() > 1:
+            ref = adv[scope]
+            flat.set("advantage", (adv - ref.mean()) / ref.std().clamp(min=1e-6))
+        buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(flat.shape[0]),
+                                        sampler=SamplerWithoutReplacement(), batch_size=self.cfg.minibatch_size)
+        buffer.extend(flat)
+        sums: dict[str, float] = {}
+        steps = 0
+        for _ in range(self.cfg.epochs):
+            for _ in range(max(1, flat.shape[0] // self.cfg.minibatch_size)):
+                terms = self._losses(buffer.sample())
+                total = sum(v for k, v in terms.items() if k.startswith("loss_"))
+                self.optimizer.zero_grad(set_to_none=True)
+                total.backward()
+                torch.nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
+                self.optimizer.step()
+                for k, v in terms.items():
+                    sums[k] = sums.get(k, 0.0) + float(v.detach())
+                steps += 1
+        return {f"{self.name}/{k}": v / steps for k, v in sums.items()}
+
+    def _losses(self, mb: TensorDictBase) -> dict[str, torch.Tensor]:
+        if self.actor_mask is None:
+            return dict(self.loss(mb).items())
+        mask = mb.get(self.actor_mask).squeeze(-1)
+        terms = {}
+        if mask.any():
+            out = self.loss(mb[mask])
+            terms = {k: out.get(k).mean() for k in ("loss_objective", "loss_entropy")}
+        terms["loss_critic"] = self.critic_loss(mb)[0].mean()
+        terms["triggered_fraction"] = mask.float().mean()
+        return terms
+
+    def state_dict(self) -> dict:
+        return {"optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.optimizer.load_state_dict(state["optimizer"])
+
+
+def _clip_ppo(actor, critic, cfg: PPOConfig, action: str, log_prob: str, value: str) -> ClipPPOLoss:
+    loss = ClipPPOLoss(actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coef,
+                       critic_coeff=cfg.critic_coef, normalize_advantage=False)
+    loss.set_keys(action=action, sample_log_prob=log_prob, value=value)
+    return loss
+
+
+def make_learner(controller: Controller, player: str, cfg: PPOConfig) -> Learner:
+    """The learner of ``player``: "C1" (PPOC), "R2" (PPO on triggered steps) or "vanilla" (PPO)."""
+    if player == "C1":
+        c1 = controller["c1"]
+        return Learner("C1", PPOCLoss(c1, cfg), C1ArrivalValue(c1), "c1_value", list(c1.parameters()), cfg)
+    if player == "R2":
+        actor, critic = controller["r2_actor"], controller["r2_critic"]
+        loss = _clip_ppo(actor, critic, cfg, "r2_action", "r2_log_prob", "r2_value")
+        return Learner("R2", loss, critic, "r2_value", list(loss.parameters()), cfg, actor_mask="event",
+                       critic_loss=loss.loss_critic)
+    if player == "vanilla":
+        actor, critic = controller["vanilla_actor"], controller["vanilla_critic"]
+        loss = _clip_ppo(actor, critic, cfg, "action", "action_log_prob", "state_value")
+        return Learner("vanilla", loss, critic, "state_value", list(loss.parameters()), cfg)
+    raise ValueError(f"player={player!r} is invalid: allowed C1|R2|vanilla")

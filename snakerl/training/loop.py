@@ -1,0 +1,180 @@
+"""Phases of training on torchrl's Collector, with checkpoints that make a killed run resume exactly.
+
+A run is a sequence of named phases (pretraining is one; fictitious play is an evaluation phase followed by
+R- and C-phases). A phase runs in segments of ``budget.checkpoint_every`` iterations; every segment starts a
+fresh Collector on an env reseeded from (seed, iteration), and ends with an atomic checkpoint of the
+networks, the optimisers, torch's RNG and the run's counters and history. Because segments start from a
+known state, a run killed at any moment and started again with the same run directory redoes at most one
+segment and ends exactly where an uninterrupted run ends.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs.utils import ExplorationType
+from tqdm import tqdm
+
+from snakerl.config import BudgetConfig
+from snakerl.env.snake_env import SnakeEnv
+from snakerl.policies import Controller
+from snakerl.training.checkpoint import load, save_atomic
+from snakerl.training.curves import write_curves
+from snakerl.training.learners import Learner
+
+CHECKPOINT = "checkpoint.pt"
+CURRICULUM_WINDOW = 10  # iterations
+CURRICULUM_TASKS = 64
+
+
+def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float) -> dict[str, float]:
+    """What one collected batch says about the policy (rates over the tasks that ended in it)."""
+    nxt = batch.get("next")
+    reward = nxt.get("reward")
+    goals = int(nxt.get("goal_reached").sum())
+    failures = int((nxt.get("failure") > 0).sum())
+    ended = goals + failures
+    steps = reward.numel()
+    out = {
+        "reward_mean": float(reward.mean()),
+        "episode_reward": float(reward.mean()) * episode_steps,
+        "success_rate": goals / ended if ended else math.nan,
+        "tasks_ended": float(ended),
+        "task_length_s": steps * control_dt / ended if ended else math.nan,
+        "jam_fraction": float(nxt.get("jammed").float().mean()),
+        "event_fraction": float(nxt.get("event").float().mean()),
+        "speed": float(nxt.get("head_velocity").norm(dim=-1).mean()),
+    }
+    if "option" in batch.keys():
+        options = batch.get("option").flatten()
+        for k in range(int(options.max()) + 1):
+            out[f"option_usage/{k}"] = float((options == k).float().mean())
+    return out
+
+
+@dataclass
+class RunState:
+    """Everything besides the networks that a resumed run needs."""
+
+    iteration: int = 0
+    frames: int = 0
+    level: int = 0
+    history: list[dict] = field(default_factory=list)
+    phases: dict[str, dict] = field(default_factory=dict)  # name -> {"frames", "done", "value"}
+
+
+class Trainer:
+    """Runs named phases of one controller on one env, checkpointing into ``run_dir``."""
+
+    def __init__(self, run_dir: Path, env: SnakeEnv, controller: Controller, learners: dict[str, Learner],
+                 budget: BudgetConfig, seed: int, curriculum_success: float | None = None, title: str = ""):
+        self.run_dir = Path(run_dir)
+        self.env = env
+        self.controller = controller
+        self.learners = learners
+        self.budget = budget
+        self.seed = seed
+        self.curriculum_success = curriculum_success
+        self.title = title or self.run_dir.name
+        self.state = RunState(level=int(env.task.level[0]))
+        torch.manual_seed(seed)
+        path = self.run_dir / CHECKPOINT
+        if path.exists():
+            self._restore(load(path))
+
+    # ------------------------------------------------------------------ checkpoints
+    def _restore(self, ckpt: dict) -> None:
+        for name, net in self.controller.networks.items():
+            net.load_state_dict(ckpt["networks"][name])
+        for name, learner in self.learners.items():
+            learner.load_state_dict(ckpt["learners"][name])
+        torch.set_rng_state(ckpt["torch_rng"])
+        self.state = RunState(**ckpt["state"])
+
+    def checkpoint(self) -> None:
+        ckpt = {
+            "networks": {k: v.state_dict() for k, v in self.controller.networks.items()},
+            "learners": {k: v.state_dict() for k, v in self.learners.items()},
+            "torch_rng": torch.get_rng_state(),
+            "state": self.state.__dict__,
+            "controller": self.controller.name,
+        }
+        save_atomic(ckpt, self.run_dir / CHECKPOINT)
+        write_curves(self.state.history, self.run_dir, self.title)
+
+    # ------------------------------------------------------------------ phases
+    def phase(self, name: str, learner: str | None, max_frames: int,
+              stop: Callable[[list[dict]], bool] | None = None) -> dict:
+        """Run (or finish, after a resume) phase ``name``; returns its record {"frames", "done", "value"}."""
+        record = self.state.phases.setdefault(name, {"frames": 0, "done": False, "value": math.nan})
+        if record["done"]:
+            return record
+        active = self.learners[learner] if learner else None
+        self._freeze_all_but(active)
+        fpb = self.budget.frames_per_batch
+        bar = tqdm(total=max_frames, initial=record["frames"], desc=f"{self.title}:{name}", unit="step",
+                   dynamic_ncols=True, mininterval=2.0)
+        while not record["done"]:
+            iters = min(self.budget.checkpoint_every, math.ceil((max_frames - record["frames"]) / fpb))
+            self.env.set_seed(self.seed * 1_000_003 + self.state.iteration)
+            self.env.set_level(self.state.level)
+            collector = Collector(self.env, self.controller.policy, frames_per_batch=fpb, total_frames=iters * fpb,
+                                  exploration_type=ExplorationType.RANDOM, trust_policy=True,
+                                  auto_register_policy_transforms=False)
+            for batch in collector:
+                row = self._iteration(name, batch, active)
+                record["frames"] += batch.numel()
+                bar.update(batch.numel())
+                bar.set_postfix(reward=f"{row['episode_reward']:.2f}", success=f"{row['success_rate']:.2f}",
+                                level=self.state.level)
+                phase_rows = [r for r in self.state.history if r["phase"] == name]
+                record["value"] = float(np.nanmean([r["episode_reward"] for r in phase_rows[-3:]]))
+                if record["frames"] >= max_frames or (stop is not None and stop(phase_rows)):
+                    record["done"] = True
+                    break
+            collector.shutdown()
+            self.checkpoint()
+        bar.close()
+        return record
+
+    def _iteration(self, phase: str, batch: TensorDictBase, learner: Learner | None) -> dict:
+        cfg = self.env.cfg
+        row = batch_metrics(batch, cfg.episode_steps, cfg.control_dt)
+        if learner is not None:
+            row.update(learner.update(batch))
+        self.state.iteration += 1
+        self.state.frames += batch.numel()
+        row.update(phase=phase, iteration=self.state.iteration, frames=self.state.frames, level=self.state.level,
+                   divergences=self.env.divergence_count)
+        self.state.history.append(row)
+        self._curriculum(row)
+        return row
+
+    def _curriculum(self, row: dict) -> None:
+        """Move to the next, smaller accepting radius once the success rate over the last iterations at this
+        level (at least CURRICULUM_TASKS tasks) clears the bar."""
+        if self.curriculum_success is None or self.state.level >= len(self.env.radii) - 1:
+            return
+        rows = []
+        for r in reversed(self.state.history):
+            if r["level"] != self.state.level or len(rows) == CURRICULUM_WINDOW:
+                break
+            rows.append(r)
+        ended = sum(r["tasks_ended"] for r in rows)
+        goals = sum(r["success_rate"] * r["tasks_ended"] for r in rows if r["tasks_ended"])
+        if ended >= CURRICULUM_TASKS and goals / ended >= self.curriculum_success:
+            self.state.level += 1
+            self.env.set_level(self.state.level)
+
+    def _freeze_all_but(self, learner: Learner | None) -> None:
+        learning = {id(p) for p in (learner.params if learner else [])}
+        for net in self.controller.networks.values():
+            for p in net.parameters():
+                p.requires_grad_(id(p) in learning)

@@ -1,0 +1,128 @@
+"""The training stages, each in its own directory under the run directory.
+
+- ``pretrain``: C1 alone (PPOC-CPG) in the obstacle-free scenario, with a curriculum over the accepting radius.
+- ``vanilla``: the vanilla PPO baseline, same scenario, same budget, chamber commands without a CPG.
+- ``fictitious_play``: Algorithm 1 in the obstacle field, from the pretrained C1 and a random R2.
+- ``single_player``: the Fig. 8 baseline, C1 alone continuing to train in the obstacle field for as many
+  steps as fictitious play used.
+Each stage ends by writing its final networks (``c1.pt``, ``r2.pt``, ``vanilla.pt``) beside its checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+from snakerl import make_env
+from snakerl.config import Config, ConfigError, EnvConfig
+from snakerl.policies import Controller, build_controller
+from snakerl.training.checkpoint import load, save_atomic
+from snakerl.training.learners import make_learner
+from snakerl.training.loop import Trainer
+
+FINAL_FILES = {"c1": "c1.pt", "r2_actor": "r2.pt", "r2_critic": "r2.pt", "vanilla_actor": "vanilla.pt",
+               "vanilla_critic": "vanilla.pt"}
+
+
+def save_networks(controller: Controller, stage_dir: Path) -> None:
+    """Write the controller's final networks, grouped by player, as small state-dict files."""
+    files: dict[str, dict] = {}
+    for name, net in controller.networks.items():
+        files.setdefault(FINAL_FILES[name], {})[name] = net.state_dict()
+    for file, state in files.items():
+        save_atomic(state, stage_dir / file)
+
+
+def load_networks(controller: Controller, stage_dir: Path, names: list[str]) -> None:
+    for name in names:
+        path = stage_dir / FINAL_FILES[name]
+        if not path.exists():
+            raise ConfigError(f"run_dir has no {path}: run the stage that writes it first (stage=pretrain etc.)")
+        controller.networks[name].load_state_dict(load(path)[name])
+
+
+def _controller(cfg: Config, name: str, env_cfg: EnvConfig) -> Controller:
+    return build_controller(replace(cfg.controller, name=name), env_cfg)
+
+
+def pretrain(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
+    out = run_dir / "pretrain"
+    controller = _controller(cfg, "ppoc_cpg", env_cfg)
+    env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed)
+    trainer = Trainer(out, env, controller, {"C1": make_learner(controller, "C1", cfg.algo.ppo)}, cfg.budget,
+                      cfg.seed, cfg.algo.curriculum_success, "pretrain: PPOC-CPG, obstacle-free")
+    trainer.phase("pretrain", "C1", cfg.budget.pretrain_frames)
+    save_networks(controller, out)
+    return out
+
+
+def vanilla(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
+    out = run_dir / "vanilla"
+    env_cfg = replace(env_cfg, actuation="direct")
+    controller = _controller(cfg, "vanilla_ppo", env_cfg)
+    env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed)
+    trainer = Trainer(out, env, controller, {"vanilla": make_learner(controller, "vanilla", cfg.algo.ppo)},
+                      cfg.budget, cfg.seed, cfg.algo.curriculum_success, "vanilla PPO, obstacle-free")
+    trainer.phase("vanilla", "vanilla", cfg.budget.vanilla_frames)
+    save_networks(controller, out)
+    return out
+
+
+def reward_settled(epsilon: float, patience: int):
+    """A phase's stop rule: the episode-reward change stayed below epsilon for ``patience`` iterations."""
+
+    def stop(rows: list[dict]) -> bool:
+        if len(rows) <= patience:
+            return False
+        rewards = [r["episode_reward"] for r in rows[-patience - 1:]]
+        return all(abs(b - a) < epsilon for a, b in zip(rewards, rewards[1:]))
+
+    return stop
+
+
+def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
+    """Algorithm 1: V^0 from the frozen pair, then alternate best responses until V settles or N rounds."""
+    out = run_dir / "fictitious_play"
+    fp = cfg.algo.fp
+    controller = _controller(cfg, "contact_aware", env_cfg)
+    load_networks(controller, run_dir / "pretrain", ["c1"])  # pi_1^0; R2 starts random (pi_2^0)
+    env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed)
+    learners = {p: make_learner(controller, p, cfg.algo.ppo) for p in ("R2", "C1")}
+    trainer = Trainer(out, env, controller, learners, cfg.budget, cfg.seed, None,
+                      "fictitious play: C1 + R2, obstacle field")
+    values = [trainer.phase("evaluation", None, fp.eval_frames)["value"]]
+    player = fp.first_player
+    rounds = []
+    for i in range(1, fp.max_rounds + 1):
+        k = 0 if player == "R2" else 1
+        record = trainer.phase(f"{player[0]}{i}", player, fp.phase_budget_frames[k],
+                               reward_settled(fp.phase_epsilon[k], fp.phase_patience))
+        values.append(record["value"])
+        rounds.append({"round": i, "player": player, "frames": record["frames"], "value": record["value"]})
+        player = "C1" if player == "R2" else "R2"
+        if abs(values[-1] - values[-2]) <= fp.epsilon:
+            break
+    save_networks(controller, out)
+    summary = {"V": values, "rounds": rounds, "converged": len(rounds) < fp.max_rounds or
+               abs(values[-1] - values[-2]) <= fp.epsilon, "frames": trainer.state.frames}
+    (out / "fictitious_play.json").write_text(json.dumps(summary, indent=2))
+    return out
+
+
+def single_player(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
+    """C1 alone keeps training in the obstacle field for as many steps as fictitious play took."""
+    out = run_dir / "single_player"
+    fp = cfg.algo.fp
+    summary = run_dir / "fictitious_play" / "fictitious_play.json"
+    total = json.loads(summary.read_text())["frames"] if summary.exists() else \
+        fp.eval_frames + fp.max_rounds * max(fp.phase_budget_frames)
+    controller = _controller(cfg, "ppoc_cpg", env_cfg)
+    load_networks(controller, run_dir / "pretrain", ["c1"])
+    env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed)
+    trainer = Trainer(out, env, controller, {"C1": make_learner(controller, "C1", cfg.algo.ppo)}, cfg.budget,
+                      cfg.seed, None, "single player: C1 alone, obstacle field")
+    trainer.phase("evaluation", None, fp.eval_frames)
+    trainer.phase("C-single", "C1", max(total - fp.eval_frames, cfg.budget.frames_per_batch))
+    save_networks(controller, out)
+    return out
