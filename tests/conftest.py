@@ -26,7 +26,7 @@ def _compose_env(scenario: str, overrides: tuple[str, ...]):
         return compose(config_name="config", overrides=[f"env={scenario}", *overrides]).env
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def env_config():
     """``env_config("train", "env.episode_steps=5")`` -> a fresh EnvConfig read from configs/env/train.yaml."""
 
@@ -48,6 +48,6 @@ def drive(env, action: torch.Tensor, steps: int, td=None):
     return td, torch.stack(outputs, dim=1)
 
 
-@pytest.fixture(name="drive")
+@pytest.fixture(name="drive", scope="session")
 def drive_fixture():
     return drive

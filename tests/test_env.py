@@ -1,0 +1,139 @@
+"""SnakeEnv as TorchRL sees it (specs, partial resets, bad actions, divergences) and the open-loop gaits the CPG
+drives: forward at balanced input, turning with a tonic bias, slower with a larger K_f."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from snakerl import make_env
+
+BALANCED = [0.5] * 4 + [0.5]  # u_e per link, K_f
+
+
+def open_loop_env(env_config, num_envs: int):
+    """Free space and a goal too far to be reached, so no task switch interferes with the gait."""
+    return make_env(env_config("free", "env.goal.distance=100.0"), num_envs=num_envs, seed=0)
+
+
+@pytest.mark.parametrize("num_envs", [1, 8])
+@pytest.mark.parametrize("scenario", ["free", "train", "test"])
+def test_specs(env_config, scenario, num_envs):
+    env = make_env(env_config(scenario), num_envs=num_envs, seed=0)
+    check_env_specs(env, seed=0)
+
+
+def test_partial_reset_touches_only_masked_snakes(env_config, drive):
+    env = make_env(env_config("train"), num_envs=4, seed=0)
+    td, _ = drive(env, torch.tensor([BALANCED] * 4), 10)
+    state, goal, obstacles = env.physics.state.copy(), env.task.goal.copy(), env.physics.obstacles.copy()
+    cpg, steps, before = env.cpg_state.clone(), env.task.steps.copy(), td.clone()
+    mask = np.array([True, False, True, False])
+    td["_reset"] = torch.from_numpy(mask).unsqueeze(-1)
+    out = env.reset(td)
+    keep = ~mask
+    np.testing.assert_array_equal(env.physics.state[keep], state[keep])
+    np.testing.assert_array_equal(env.task.goal[keep], goal[keep])
+    np.testing.assert_array_equal(env.physics.obstacles[keep], obstacles[keep])
+    assert torch.equal(env.cpg_state[keep], cpg[keep])
+    np.testing.assert_array_equal(env.task.steps, np.where(mask, 0, steps))
+    assert torch.equal(out["observation"][keep], before["observation"][keep])
+    np.testing.assert_array_equal(env.physics.state[mask], np.tile(env.physics.initial_state, (2, 1)))
+    assert (out["head_position"][mask] == 0).all()
+    assert not np.isclose(env.task.goal[mask], goal[mask]).any()
+    assert not np.isclose(env.physics.obstacles[mask, :, :2], obstacles[mask, :, :2]).any()
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_non_finite_action_raises(env_config, bad):
+    env = make_env(env_config("free"), num_envs=2, seed=0)
+    td = env.reset()
+    action = torch.tensor([BALANCED] * 2)
+    action[1, 2] = bad
+    td["action"] = action
+    with pytest.raises(ValueError, match="NaN or inf"):
+        env.step(td)
+
+
+# MuJoCo resets a data whose qpos/qvel/qacc turns NaN, inf or > 1e10 itself (mj_checkPos/Vel/Acc) before
+# BatchPhysics.step looks, so those divergences come back as a finite snake teleported to the origin: no flag, no
+# count, no task reset. Only a velocity that stays finite and above QVEL_LIMIT is caught today.
+AUTO_RESET = pytest.mark.xfail(strict=True, reason="MuJoCo's own reset of a bad state hides the divergence from "
+                               "BatchPhysics.step")
+
+
+@pytest.mark.parametrize("dof, value", [
+    pytest.param(2, 500.0, id="launch"),  # 500 m/s upward: stays finite and above the limit
+    pytest.param(0, float("nan"), id="nan", marks=AUTO_RESET),
+    pytest.param(0, 1e3, id="slam", marks=AUTO_RESET),  # 1 km/s along the ground: the contacts blow up
+])
+def test_divergence_resets_only_that_snake(env_config, drive, monkeypatch, tmp_path, dof, value):
+    """Snake 1's state is corrupted before a step: it alone is flagged, counted and reset, and snakes 0 and 2 move
+    exactly as in an untouched copy of the env on that step and stay with it afterwards."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to MUJOCO_LOG.TXT in the working directory
+    action = torch.tensor([BALANCED] * 3)
+    env, ref = open_loop_env(env_config, 3), open_loop_env(env_config, 3)
+    td, _ = drive(env, action, 20)
+    td_ref, _ = drive(ref, action, 20)
+    env.physics.state[1, env.physics.qvel_slice.start + dof] = value
+    td, out = drive(env, action, 1, td)
+    td_ref, out_ref = drive(ref, action, 1, td_ref)
+    out, out_ref = out[:, 0], out_ref[:, 0]
+
+    assert out["diverged"].squeeze(-1).tolist() == [False, True, False]
+    assert env.divergence_count == 1 and ref.divergence_count == 0
+    np.testing.assert_array_equal(env.physics.state[1], env.physics.initial_state)
+    assert env.task.steps[1] == 0 and out["reward"][1, 0] == 0.0
+    others = [0, 2]
+    np.testing.assert_array_equal(env.physics.state[others], ref.physics.state[others])
+    assert torch.equal(out["reward"][others], out_ref["reward"][others])
+
+    _, after = drive(env, action, 30, td)
+    _, after_ref = drive(ref, action, 30, td_ref)
+    assert not after["diverged"].any() and env.divergence_count == 1
+    gap = (after["head_position"][others] - after_ref["head_position"][others]).norm(dim=-1)
+    assert gap.max() < 0.01  # only the pressure noise differs: the reset drew from the shared generator
+
+
+GAITS = {  # case: (u_e for every link, K_f)
+    "kf0.25": (0.5, 0.25), "balanced": (0.5, 0.5), "kf0.75": (0.5, 0.75), "kf1.0": (0.5, 1.0),
+    "left": (0.4, 0.5), "right": (0.6, 0.5),
+}
+GAIT_SECONDS = 30.0
+
+
+@pytest.fixture(scope="module")
+def gaits(env_config, drive):
+    """Head positions [case, step, 2] of one open-loop rollout holding every case's action for 30 s."""
+    env = open_loop_env(env_config, len(GAITS))
+    action = torch.tensor([[u] * 4 + [kf] for u, kf in GAITS.values()])
+    _, out = drive(env, action, int(GAIT_SECONDS / env.cfg.control_dt))
+    position = out["head_position"].double().numpy()
+    return {name: position[i] for i, name in enumerate(GAITS)}
+
+
+def speed(path: np.ndarray) -> float:
+    return float(np.linalg.norm(path[-1] - path[0]) / GAIT_SECONDS)
+
+
+def test_balanced_input_crawls_forward(gaits):
+    path = gaits["balanced"]
+    print(f"balanced speed {speed(path):.3f} m/s, end {path[-1].round(3)}")
+    assert speed(path) >= 0.05
+    assert path[-1, 0] > 2 * abs(path[-1, 1])  # mostly along the initial heading (+x)
+
+
+def test_tonic_bias_turns(gaits):
+    """u_e < 0.5 ends to the left (+y), u_e > 0.5 to the right (-y), well beyond the balanced gait's drift."""
+    left, right, drift = gaits["left"][-1, 1], gaits["right"][-1, 1], gaits["balanced"][-1, 1]
+    print(f"lateral displacement: u_e 0.4 {left:.2f} m, 0.5 {drift:.2f} m, 0.6 {right:.2f} m")
+    assert left > 0.5 and right < -0.5
+    assert left - drift > 0.5 and drift - right > 0.5
+
+
+def test_kf_sets_speed_monotonically(gaits):
+    speeds = [speed(gaits[name]) for name in ("kf0.25", "balanced", "kf0.75", "kf1.0")]
+    print("speed (m/s) at K_f 0.25, 0.5, 0.75, 1.0:", np.round(speeds, 3).tolist())
+    assert np.all(np.diff(speeds) < 0)
