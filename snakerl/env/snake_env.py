@@ -11,6 +11,11 @@ its termination probability), which the env copies from the ``c1_feedback`` entr
 the step's input (zeros at a reset, option -1 meaning "none yet"); the contact vector f squashed by
 tanh(f / contact_scale) (zeta_15:24); distance and head-frame angle to the nearest obstacle surface
 (zeta_25:26). ``state`` is s = zeta_1:8.
+
+Positions (goal distance, obstacle distances) are the head's; the velocity v of the APF reward, the jam
+detector and the missing rule (output ``velocity``) is the whole snake's centre-of-mass velocity averaged over
+the control window (``head_velocity`` is the head's own): the head itself swings sideways with every wave, which would make "velocity toward
+the goal negative for 60 steps" almost never hold.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from snakerl.robot.pneumatics import Pneumatics
 DTYPE = torch.float32
 FLAG_KEYS = ("event", "jammed", "goal_reached", "diverged")
 VECTOR_KEYS = ("observation", "state", "contact_force", "obstacle", "curvature", "cpg_output", "head_position",
-               "head_velocity", "goal_position", "tonic_input", "kf", "r_goal", "r_att", "r_rep")
+               "head_velocity", "velocity", "goal_position", "tonic_input", "kf", "r_goal", "r_att", "r_rep")
 
 
 def c1_feedback_size(n_links: int) -> int:
@@ -88,7 +93,7 @@ class SnakeEnv(EnvBase):
         else:
             self.action_spec = Bounded(low=-1.0, high=1.0, shape=(*b, n), dtype=DTYPE)
         sizes = {"observation": observation_size(n), "state": 4 + n, "contact_force": 2 * (n + 1), "obstacle": 2,
-                 "curvature": n, "cpg_output": n, "head_position": 2, "head_velocity": 2, "goal_position": 2,
+                 "curvature": n, "cpg_output": n, "head_position": 2, "head_velocity": 2, "velocity": 2, "goal_position": 2,
                  "tonic_input": n, "kf": 1, "r_goal": 1, "r_att": 1, "r_rep": 1}
         spec = {k: Unbounded(shape=(*b, sizes[k]), dtype=DTYPE) for k in VECTOR_KEYS}
         spec.update({k: Binary(n=1, shape=(*b, 1), dtype=torch.bool) for k in FLAG_KEYS})
@@ -187,6 +192,7 @@ class SnakeEnv(EnvBase):
         N, zeros, no = self.num_envs, np.zeros(self.num_envs), np.zeros(self.num_envs, dtype=bool)
         out = self._observe(np.zeros((N, 4 * (self.n + 1))), np.zeros((N, self.n)), np.zeros((N, self.n)), zeros,
                             zeros, np.zeros((N, 2)))
+        out["velocity"] = np.zeros((N, 2))
         out.update(self._flags(no, no, np.zeros(N, dtype=np.int64), no))
         out.update({"r_goal": zeros, "r_att": zeros, "r_rep": zeros,
                     "tonic_input": np.full((self.num_envs, self.n), 0.5),
@@ -219,15 +225,14 @@ class SnakeEnv(EnvBase):
         if "c1_feedback" in tensordict.keys():
             self.feedback = tensordict.get("c1_feedback").to(torch.float64).numpy().copy()
         torque, psi_end, u_e, kf = self._window_torques(action)
-        touch, curvature_rad = self.physics.step(torque)
+        touch, com_velocity, curvature_rad = self.physics.step(torque)
         diverged = self.physics.diverged
         dt = self.cfg.control_dt
 
         qpos = self.physics.qpos
-        new_position = qpos[:, :2].copy()
-        velocity = (new_position - self.position) / dt
-        velocity[diverged] = 0.0
-        self.position, self.heading = new_position, heading_of(qpos)
+        velocity = com_velocity[:, :2]
+        head_velocity = np.where(diverged[:, None], 0.0, (qpos[:, :2] - self.position) / dt)
+        self.position, self.heading = qpos[:, :2].copy(), heading_of(qpos)
         rho, theta = self._goal_geometry()
         rho_dot, theta_dot = (rho - self.rho) / dt, wrap_angle(theta - self.theta) / dt
         self.rho, self.theta = rho, theta
@@ -253,7 +258,8 @@ class SnakeEnv(EnvBase):
             total[diverged] = 0.0
         self._new_tasks((reached | (failure != FAILURE_NONE)) & ~diverged)
 
-        out = self._observe(touch, curvature_rad, psi_end.numpy(), rho_dot, theta_dot, velocity)
+        out = self._observe(touch, curvature_rad, psi_end.numpy(), rho_dot, theta_dot, head_velocity)
+        out["velocity"] = velocity
         out.update(self._flags(jammed, reached, failure, diverged))
         out.update({"r_goal": r_goal, "r_att": r_att, "r_rep": r_rep, "tonic_input": u_e.numpy(), "kf": kf.numpy()})
         out["reward"] = total

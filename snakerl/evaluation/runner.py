@@ -51,7 +51,7 @@ def run_tests(env_cfg: EnvConfig, policy, tests: int, max_steps: int, seed: int,
             nxt = td.get("next")
             steps[active] += 1
             jam_steps[active] += nxt.get("jammed").squeeze(-1).numpy()[active]
-            distance[active] += nxt.get("head_velocity").norm(dim=-1).numpy()[active] * dt
+            distance[active] += nxt.get("velocity").norm(dim=-1).numpy()[active] * dt
             reached = nxt.get("goal_reached").squeeze(-1).numpy()
             failed = nxt.get("failure").squeeze(-1).numpy()
             if traces:

@@ -22,6 +22,9 @@ from snakerl.env.snake_env import observation_scale
 from snakerl.policies.networks import scaled_mlp
 
 
+TERMINATION_BIAS = -2.0
+
+
 def c1_input_size(n_links: int) -> int:
     return 2 * n_links + 6
 
@@ -48,6 +51,8 @@ class OptionCriticC1(TensorDictModuleBase):
         self.log_std = nn.Parameter(torch.full((self.k, n_links), float(init_log_std)))
         self.critic = scaled_mlp(scale, self.k, hidden, layers)  # Q_Omega(s, o) for every option
         self.register_buffer("kf_values", torch.tensor(kf_options, dtype=torch.float32))
+        with torch.no_grad():  # start with beta ~ 0.12: options last ~8 steps instead of switching at random
+            self.actor.net[-1].bias[self.k * n_links: self.k * n_links + self.k] = TERMINATION_BIAS
 
     def heads(self, observation: torch.Tensor):
         """(means [.., K, n], termination logits [.., K], option logits [.., K], previous option [..])."""

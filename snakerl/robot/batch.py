@@ -52,8 +52,11 @@ class BatchPhysics:
     def qvel(self) -> np.ndarray:
         return self.state[:, self.qvel_slice]
 
-    def step(self, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Step every snake through torques [N, K, n]; returns (touch mean [N, 4(n+1)], curvature rad [N, n]).
+    def step(self, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Step every snake through torques [N, K, n].
+
+        Returns the window means of the touch sensors [N, 4(n+1)] and of the centre-of-mass velocity [N, 3],
+        and the curvature (rad) at the window's end [N, n].
 
         Snakes whose state turns non-finite or whose velocities explode are returned in ``self.diverged``
         and left for the caller to reset.
@@ -72,12 +75,13 @@ class BatchPhysics:
         bad |= ~np.isfinite(sensors).all(axis=(1, 2))
         self.diverged = bad
         touch = sensors[:, :, self.snake.touch_slice].mean(axis=1)
+        com_velocity = sensors[:, :, self.snake.com_velocity_slice].mean(axis=1)
         curvature = sensors[:, -1, self.snake.curvature_slice].copy()
         if bad.any():
             self.state[bad] = self.initial_state
-            touch[bad] = 0.0
-            curvature[bad] = 0.0
-        return touch, curvature
+            for out in (touch, com_velocity, curvature):
+                out[bad] = 0.0
+        return touch, com_velocity, curvature
 
     def body_positions(self, index: int) -> np.ndarray:
         """World positions [nbody, 3] of snake ``index``'s bodies (for recordings, not the hot path)."""

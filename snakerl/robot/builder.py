@@ -38,6 +38,7 @@ class SnakeModel:
     n_obstacles: int
     touch_slice: slice  # sensordata: 4 (n+1) touch values, body-major, in the order A, B, C, D
     curvature_slice: slice  # sensordata: n tendon lengths (rad); divide by link_length for kappa
+    com_velocity_slice: slice  # sensordata: the whole snake's centre-of-mass velocity (m/s)
     head_body: int
     rigid_bodies: tuple[int, ...]
     link_bodies: tuple[int, ...]
@@ -129,6 +130,8 @@ def build_snake(cfg: EnvConfig) -> SnakeModel:
     for i in range(1, r.n_links + 1):
         spec.add_sensor(name=f"curv{i}", type=mujoco.mjtSensor.mjSENS_TENDONPOS, objtype=mujoco.mjtObj.mjOBJ_TENDON,
                         objname=f"bend{i}")
+    spec.add_sensor(name="com_velocity", type=mujoco.mjtSensor.mjSENS_SUBTREELINVEL, objtype=mujoco.mjtObj.mjOBJ_BODY,
+                    objname="body0")
 
     model = spec.compile()
     n_touch = 4 * (r.n_links + 1)
@@ -138,6 +141,7 @@ def build_snake(cfg: EnvConfig) -> SnakeModel:
         n_obstacles=n_obstacles,
         touch_slice=slice(0, n_touch),
         curvature_slice=slice(n_touch, n_touch + r.n_links),
+        com_velocity_slice=slice(n_touch + r.n_links, n_touch + r.n_links + 3),
         head_body=model.body("body0").id,
         rigid_bodies=tuple(model.body(f"body{i}").id for i in range(r.n_links + 1)),
         link_bodies=tuple(b.name and model.body(b.name).id for b in links),

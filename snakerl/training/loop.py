@@ -50,7 +50,7 @@ def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float) 
         "task_length_s": steps * control_dt / ended if ended else math.nan,
         "jam_fraction": float(nxt.get("jammed").float().mean()),
         "event_fraction": float(nxt.get("event").float().mean()),
-        "speed": float(nxt.get("head_velocity").norm(dim=-1).mean()),
+        "speed": float(nxt.get("velocity").norm(dim=-1).mean()),
     }
     if "option" in batch.keys():
         options = batch.get("option").flatten()

@@ -92,12 +92,14 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
     trainer = Trainer(out, env, controller, learners, cfg.budget, cfg.seed, None,
                       "fictitious play: C1 + R2, obstacle field")
     values = [trainer.phase("evaluation", None, fp.eval_frames)["value"]]
+    save_networks(controller, out / "snapshots" / "evaluation")
     player = fp.first_player
     rounds = []
     for i in range(1, fp.max_rounds + 1):
         k = 0 if player == "R2" else 1
         record = trainer.phase(f"{player[0]}{i}", player, fp.phase_budget_frames[k],
                                reward_settled(fp.phase_epsilon[k], fp.phase_patience))
+        save_networks(controller, out / "snapshots" / f"{player[0]}{i}")
         values.append(record["value"])
         rounds.append({"round": i, "player": player, "frames": record["frames"], "value": record["value"]})
         player = "C1" if player == "R2" else "R2"
