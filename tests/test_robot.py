@@ -28,7 +28,9 @@ def test_builds_and_steps(n_links):
     snake = build_snake(EnvConfig(robot=RobotConfig(n_links=n_links)))
     m = snake.model
     assert (m.nu, len(snake.rigid_bodies)) == (n_links, n_links + 1)
-    assert m.nsensordata == 4 * (n_links + 1) + n_links
+    touch, curvature = snake.touch_slice, snake.curvature_slice
+    assert (touch.stop - touch.start, curvature.stop - curvature.start) == (4 * (n_links + 1), n_links)
+    assert max(touch.stop, curvature.stop) <= m.nsensordata
     d = mujoco.MjData(m)
     z0 = d.qpos[2]
     for k in range(200):
