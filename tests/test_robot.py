@@ -84,7 +84,7 @@ def test_contact_vector_signs(quadrant):
         mujoco.mj_kinematics(m, d)
         centre = d.xpos[body]
         d.mocap_pos[0] = [centre[0] + sx * r.body_length / 4,
-                          centre[1] + sy * (r.body_width / 2 + cfg.obstacles.radius - 0.002), 0.0]
+                          centre[1] + sy * (r.body_width / 2 + cfg.obstacles.radius - 0.002), 0.0]  # 2 mm deep
         mujoco.mj_forward(m, d)
         f = contact_vector(d.sensordata[snake.touch_slice]).reshape(-1, 2)
         assert np.sign(f[i, component]) == sign and abs(f[i, component]) > 0.1, (i, f[i])
