@@ -57,17 +57,12 @@ def test_non_finite_action_raises(env_config, bad):
         env.step(td)
 
 
-# MuJoCo resets a data whose qpos/qvel/qacc turns NaN, inf or > 1e10 itself (mj_checkPos/Vel/Acc) before
-# BatchPhysics.step looks, so those divergences come back as a finite snake teleported to the origin: no flag, no
-# count, no task reset. Only a velocity that stays finite and above QVEL_LIMIT is caught today.
-AUTO_RESET = pytest.mark.xfail(strict=True, reason="MuJoCo's own reset of a bad state hides the divergence from "
-                               "BatchPhysics.step")
-
-
+# MuJoCo resets a data whose qpos/qvel/qacc turns NaN, inf or > 1e10 itself inside the rollout; BatchPhysics.step
+# detects that by the snake's clock, and catches a velocity that stays finite but above QVEL_LIMIT directly.
 @pytest.mark.parametrize("dof, value", [
     pytest.param(2, 500.0, id="launch"),  # 500 m/s upward: stays finite and above the limit
-    pytest.param(0, float("nan"), id="nan", marks=AUTO_RESET),
-    pytest.param(0, 1e3, id="slam", marks=AUTO_RESET),  # 1 km/s along the ground: the contacts blow up
+    pytest.param(0, float("nan"), id="nan"),
+    pytest.param(0, 1e3, id="slam"),  # 1 km/s along the ground: the contacts blow up
 ])
 def test_divergence_resets_only_that_snake(env_config, drive, monkeypatch, tmp_path, dof, value):
     """Snake 1's state is corrupted before a step: it alone is flagged, counted and reset, and snakes 0 and 2 move

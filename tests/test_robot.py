@@ -60,16 +60,13 @@ def test_sideways_friction_exceeds_rolling(free_snake):
     assert sideways * 5 <= forward
 
 
-# The builder's docstring: f_{2i-1} (component 0) reads the front half and f_{2i} (component 1) the rear half;
-# positive is a push on the body's right side (-y), negative its left side. contact_vector implements
-# (B - C, D - A), which pairs the diagonals instead, so a front-left push lands in f_{2i} and a rear-left one in
-# f_{2i-1}: the side sign holds everywhere, the half does not for A and C.
-HALF_MISMATCH = pytest.mark.xfail(strict=True, reason="contact_vector pairs diagonals (B-C, D-A); the builder "
-                                  "docstring says f_{2i-1} is the front half and f_{2i} the rear half")
+# The builder's docstring: one component per diagonal pair of eq. (1). f_{2i-1} = B - C (component 0): front-right
+# positive, rear-left negative; f_{2i} = D - A (component 1): rear-right positive, front-left negative. Positive is
+# always a push on the body's right side (-y).
+DIAGONAL = {"A": 1, "B": 0, "C": 0, "D": 1}
 
 
-@pytest.mark.parametrize("quadrant", [pytest.param("A", marks=HALF_MISMATCH), "B",
-                                      pytest.param("C", marks=HALF_MISMATCH), "D"])
+@pytest.mark.parametrize("quadrant", "ABCD")
 def test_contact_vector_signs(quadrant):
     """A cylinder overlapping one quadrant's side of each rigid body in turn shows in that body's documented
     component with the documented sign, and nowhere else."""
@@ -78,7 +75,7 @@ def test_contact_vector_signs(quadrant):
     m, d = snake.model, mujoco.MjData(snake.model)
     r = cfg.robot
     sx, sy = SENSOR_QUADRANTS[quadrant]
-    component, sign = (0 if sx > 0 else 1), (1.0 if sy < 0 else -1.0)
+    component, sign = DIAGONAL[quadrant], (1.0 if sy < 0 else -1.0)
     for i, body in enumerate(snake.rigid_bodies):
         mujoco.mj_resetData(m, d)
         mujoco.mj_kinematics(m, d)

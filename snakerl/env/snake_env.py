@@ -142,7 +142,6 @@ class SnakeEnv(EnvBase):
         goals = sample_goals(self.cfg, self.position[mask], self.heading[mask], self.rng)
         self.task.goal[mask] = goals
         self.task.jam_timer[mask] = 0.0
-        self.task.starve_timer[mask] = 0.0
         self.task.miss_count[mask] = 0
         self.task.task_steps[mask] = 0
         if self.snake.n_obstacles:

@@ -49,14 +49,13 @@ class TaskState:
     goal: np.ndarray  # [N, 2]
     level: np.ndarray  # [N] curriculum level (index into accept_radii)
     jam_timer: np.ndarray  # s with head contact and low speed
-    starve_timer: np.ndarray  # s jammed
     miss_count: np.ndarray  # consecutive steps moving away from the goal
     steps: np.ndarray  # steps in this episode
     task_steps: np.ndarray  # steps in this task (goal)
 
     @classmethod
     def zeros(cls, n: int, level: int) -> "TaskState":
-        return cls(np.zeros((n, 2)), np.full(n, level), np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64),
+        return cls(np.zeros((n, 2)), np.full(n, level), np.zeros(n), np.zeros(n, dtype=np.int64),
                    np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64))
 
 
@@ -76,10 +75,10 @@ def update_rules(cfg: EnvConfig, task: TaskState, head_contact: np.ndarray, spee
     stuck = head_contact & (speed < jam.v0)
     task.jam_timer = np.where(stuck, task.jam_timer + dt, 0.0)
     jammed = task.jam_timer >= jam.jam_time - 1e-9
-    task.starve_timer = np.where(jammed, task.starve_timer + dt, 0.0)
+    jammed_for = np.where(jammed, task.jam_timer - jam.jam_time, 0.0)  # time spent jammed so far
     task.miss_count = np.where(goal_speed < 0, task.miss_count + 1, 0)
     failure = np.full(speed.shape, FAILURE_NONE)
     failure[task.miss_count > jam.missing_steps] = FAILURE_MISSED
-    failure[task.starve_timer >= jam.starvation_time - 1e-9] = FAILURE_STARVATION
+    failure[jammed_for >= jam.starvation_time - 1e-9] = FAILURE_STARVATION
     failure[reached] = FAILURE_NONE
     return jammed, failure

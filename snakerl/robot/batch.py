@@ -68,10 +68,14 @@ class BatchPhysics:
         states, sensors, control = self._buffers
         control[..., : self.model.nu] = torque
         control[..., self.model.nu:] = self.obstacles.reshape(n, 1, -1)
+        expected_time = self.state[:, 0] + k * self.model.opt.timestep
         self.rollout.rollout(self._models, self.datas, self.state, control, control_spec=CONTROL_SPEC,
                              skip_checks=True, nstep=k, state=states, sensordata=sensors)
         self.state = states[:, -1].copy()
-        bad = ~np.isfinite(self.state).all(axis=1) | (np.abs(self.qvel) > QVEL_LIMIT).any(axis=1)
+        # MuJoCo resets a diverged snake to its initial state inside the rollout (mjWARN_BADQACC and kin),
+        # which also resets its clock: a clock that did not advance by the window marks a divergence.
+        bad = np.abs(self.state[:, 0] - expected_time) > 0.5 * self.model.opt.timestep
+        bad |= ~np.isfinite(self.state).all(axis=1) | (np.abs(self.qvel) > QVEL_LIMIT).any(axis=1)
         bad |= ~np.isfinite(sensors).all(axis=(1, 2))
         self.diverged = bad
         touch = sensors[:, :, self.snake.touch_slice].mean(axis=1)

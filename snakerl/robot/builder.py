@@ -11,8 +11,9 @@ Coulomb friction. Only wheels touch the ground and only bodies and links touch t
 
 Contact sensors: four touch sites per rigid body, one per quadrant seen from above —
 A front-left, B front-right, C rear-left, D rear-right — so the diagonal pairs are (A, D) and (B, C).
-Eq. (1) then gives f_{2i-1} = B - C and f_{2i} = D - A: positive means a push on the body's right side
-(-y), f_{2i-1} from the front half and f_{2i} from the rear half; negative means the left side.
+Eq. (1) then gives f_{2i-1} = B - C and f_{2i} = D - A, one entry per diagonal: positive means a push on
+the body's right side (-y), negative on its left; f_{2i-1} > 0 front-right, < 0 rear-left; f_{2i} > 0
+rear-right, < 0 front-left.
 """
 
 from __future__ import annotations
