@@ -260,14 +260,14 @@ class ControllerConfig:
 class PPOConfig:
     """Hyperparameters of one PPO/PPOC learner."""
 
-    lr: float = 3.0e-4
+    lr: float = 5.0e-4
     gamma: float = 0.99
     lmbda: float = 0.95
     clip_epsilon: float = 0.2
     entropy_coef: float = 0.001
     critic_coef: float = 0.5
-    epochs: int = 4
-    minibatch_size: int = 1024
+    epochs: int = 10
+    minibatch_size: int = 512
     max_grad_norm: float = 0.5
     deliberation_cost: float = 0.01  # PPOC: margin added to the option advantage in beta's gradient
     option_entropy_coef: float = 0.01

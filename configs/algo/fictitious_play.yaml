@@ -4,14 +4,14 @@ defaults:
   - _self_
 
 ppo:
-  lr: 3.0e-4
+  lr: 5.0e-4
   gamma: 0.99
   lmbda: 0.95
   clip_epsilon: 0.2
   entropy_coef: 0.001
   critic_coef: 0.5
-  epochs: 4
-  minibatch_size: 1024
+  epochs: 10
+  minibatch_size: 512
   max_grad_norm: 0.5
   deliberation_cost: 0.01     # PPOC: margin that makes switching options cost something
   option_entropy_coef: 0.01
