@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Callable
 
 import hydra
+import torch
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
@@ -28,6 +29,9 @@ def entry(task: Callable[[Config, DictConfig], object]) -> Callable[[], object]:
     @functools.wraps(task)
     def wrapped(raw: DictConfig):
         os.environ.setdefault("RERUN_ANALYTICS", "0")
+        # The networks are small and MuJoCo has its own threads: torch's intra-op threads only spin against
+        # them (measured: a PPO update 20x slower with 2 torch threads beside a second run on 2 cores).
+        torch.set_num_threads(1)
         try:
             cfg = to_object(raw)
         except (ConfigError, OmegaConfBaseException) as err:

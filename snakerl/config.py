@@ -266,7 +266,7 @@ class PPOConfig:
     clip_epsilon: float = 0.2
     entropy_coef: float = 0.001
     critic_coef: float = 0.5
-    epochs: int = 10
+    epochs: int = 6
     minibatch_size: int = 512
     max_grad_norm: float = 0.5
     deliberation_cost: float = 0.01  # PPOC: margin added to the option advantage in beta's gradient
@@ -286,11 +286,11 @@ class PPOConfig:
 class FictitiousPlayConfig:
     """Algorithm 1: macro-iterations, stopping thresholds and phase budgets."""
 
-    max_rounds: int = 6  # N
+    max_rounds: int = 4  # N
     epsilon: float = 10.0  # |V^i - V^{i-1}| that stops the loop
     phase_epsilon: list[float] = field(default_factory=lambda: [1.0, 1.0])  # per player (R2, C1)
     phase_patience: int = 3  # iterations whose reward change must stay below the phase epsilon
-    phase_budget_frames: list[int] = field(default_factory=lambda: [200_000, 200_000])  # per player (R2, C1)
+    phase_budget_frames: list[int] = field(default_factory=lambda: [150_000, 150_000])  # per player (R2, C1)
     first_player: str = "R2"
     eval_frames: int = 40_000
 
@@ -318,8 +318,8 @@ class BudgetConfig:
 
     num_envs: int = 32
     frames_per_batch: int = 4096
-    pretrain_frames: int = 2_000_000
-    vanilla_frames: int = 2_000_000
+    pretrain_frames: int = 1_200_000
+    vanilla_frames: int = 1_200_000
     checkpoint_every: int = 10  # iterations per segment; a checkpoint ends each segment
     eval_tests: int = 100
     eval_max_steps: int = 1200  # control steps an evaluation task may take before it counts as failed

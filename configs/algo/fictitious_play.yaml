@@ -10,17 +10,17 @@ ppo:
   clip_epsilon: 0.2
   entropy_coef: 0.001
   critic_coef: 0.5
-  epochs: 10
+  epochs: 6
   minibatch_size: 512
   max_grad_norm: 0.5
   deliberation_cost: 0.01     # PPOC: margin that makes switching options cost something
   option_entropy_coef: 0.01
 fp:
-  max_rounds: 6               # N macro-iterations
+  max_rounds: 4               # N macro-iterations
   epsilon: 10.0               # stop when |V^i(s0) - V^{i-1}(s0)| <= epsilon (the paper's value)
   phase_epsilon: [1.0, 1.0]   # a phase ends when its episode-reward change stays below this (R2, C1) ...
   phase_patience: 3           # ... for this many consecutive iterations
-  phase_budget_frames: [200000, 200000]   # or when it has used this many env steps (R2, C1)
+  phase_budget_frames: [150000, 150000]   # or when it has used this many env steps (R2, C1)
   first_player: R2
   eval_frames: 40000          # frozen evaluation of (pi1^0, pi2^0) that gives V^0
 curriculum_success: 0.8       # rolling success rate that moves to the next (smaller) accepting radius
