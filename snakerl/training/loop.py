@@ -10,7 +10,11 @@ segment and ends exactly where an uninterrupted run ends.
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -59,6 +63,19 @@ def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float) 
     return out
 
 
+def write_run_info(run_dir: Path, seed: int, state: "RunState") -> None:
+    """run.json: the command, seed, git commit, wall time and env steps behind the files beside it."""
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
+                                cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    info = {"command": " ".join(["python", *sys.argv]), "seed": seed, "git_commit": commit,
+            "wall_time_s": round(state.wall_s, 1), "env_steps": state.frames, "iterations": state.iteration,
+            "env_steps_per_s": round(state.frames / state.wall_s, 1) if state.wall_s else None}
+    (run_dir / "run.json").write_text(json.dumps(info, indent=2) + "\n")
+
+
 @dataclass
 class RunState:
     """Everything besides the networks that a resumed run needs."""
@@ -66,6 +83,7 @@ class RunState:
     iteration: int = 0
     frames: int = 0
     level: int = 0
+    wall_s: float = 0.0  # training wall time summed over every (resumed) process
     history: list[dict] = field(default_factory=list)
     phases: dict[str, dict] = field(default_factory=dict)  # name -> {"frames", "done", "value"}
 
@@ -108,6 +126,7 @@ class Trainer:
         }
         save_atomic(ckpt, self.run_dir / CHECKPOINT)
         write_curves(self.state.history, self.run_dir, self.title)
+        write_run_info(self.run_dir, self.seed, self.state)
 
     # ------------------------------------------------------------------ phases
     def phase(self, name: str, learner: str | None, max_frames: int,
@@ -125,6 +144,7 @@ class Trainer:
             iters = min(self.budget.checkpoint_every, math.ceil((max_frames - record["frames"]) / fpb))
             self.env.set_seed(self.seed * 1_000_003 + self.state.iteration)
             self.env.set_level(self.state.level)
+            self._clock = time.monotonic()
             collector = Collector(self.env, self.controller.policy, frames_per_batch=fpb, total_frames=iters * fpb,
                                   exploration_type=ExplorationType.RANDOM, trust_policy=True,
                                   auto_register_policy_transforms=False)
@@ -149,6 +169,9 @@ class Trainer:
         row = batch_metrics(batch, cfg.episode_steps, cfg.control_dt)
         if learner is not None:
             row.update(learner.update(batch))
+        now = time.monotonic()
+        self.state.wall_s += now - self._clock
+        self._clock = now
         self.state.iteration += 1
         self.state.frames += batch.numel()
         row.update(phase=phase, iteration=self.state.iteration, frames=self.state.frames, level=self.state.level,
