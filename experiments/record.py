@@ -1,32 +1,99 @@
-"""Record a rollout of one snake to a Rerun .rrd file: the open-loop CPG gait (u_e = 0.5, K_f mid-range).
+"""Record a rollout of one snake to a Rerun .rrd file: a trained controller on evaluation tasks, or (without
+``run_dir``) the open-loop CPG gait (u_e = 0.5, K_f mid-range).
 
-    python experiments/record.py env=free out=gait.rrd steps=600
+    python experiments/record.py run_dir=results/paper                         # obstacle-aware PPOC-CPG, test scenario
+    python experiments/record.py run_dir=results/paper controller=ppoc_cpg     # the obstacle-free PPOC-CPG
+    python experiments/record.py run_dir=results/paper controller=vanilla_ppo tests=100 seed=0 steps=1200
+    python experiments/record.py env=free out=gait.rrd steps=600               # the open-loop gait
 
-``out`` defaults to ``<run_dir>/gait.rrd``, ``steps`` (control steps) to 600. Replay with ``rerun FILE.rrd``.
+With ``run_dir`` (one run, not a sweep) the ``controller`` group picks the trained controller, as Table I
+names them: ``contact_aware`` -> obstacle_aware_ppoc_cpg (``fictitious_play/``), ``ppoc_cpg`` ->
+obstacle_free_ppoc_cpg (``pretrain/``), ``vanilla_ppo`` -> vanilla_ppo (``vanilla/``). It acts
+deterministically, as in evaluation, in the test scenario (or the scenario an explicit ``env=`` names). The
+env is built as ``experiments/evaluate.py`` builds its own: ``tests`` snakes (default 1) from ``seed``, of
+which snake 0 is recorded, so with the same ``tests`` and ``seed`` the first recorded task is evaluation
+test 0; tasks that end give way to new ones and the recording goes on. Besides everything the world recording
+has (snakerl.viz.rerun_log), it logs the controller's outputs per step:
+
+- ``c1/option`` and ``c1/termination``: C1's option o and termination probability beta;
+- ``c1/tonic/<link>``: C1's tonic input u1 (0-based link index);
+- ``r2/trigger``: the event flag R2 acted on (the step's observation); ``r2/tonic/<link>``: R2's tonic
+  input u2 (contact_aware only);
+- ``mixer/tonic/<link>``: the mixed tonic input u sent to the CPG.
+
+``out`` defaults to ``<run_dir>/<controller>.rrd`` (trained) or ``<run_dir>/gait.rrd`` (gait); ``steps``
+(control steps) to ``budget.eval_max_steps`` (trained) or 600 (gait). Replay with ``rerun FILE.rrd``.
 """
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+import torch  # noqa: E402
+from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
+
 import snakerl  # noqa: E402
-from snakerl.cli import entry, run_dir  # noqa: E402
+from snakerl.cli import entry, run_dir, scenario_envs  # noqa: E402
 from snakerl.config import ConfigError  # noqa: E402
+from snakerl.evaluation.runner import CONTROLLERS, controller_policy, run_dirs  # noqa: E402
 from snakerl.viz import TrajectoryRecorder, open_loop_gait, record_rollout  # noqa: E402
 
 DEFAULT_STEPS = 600
+TRAINED_NAME = {kind: name for name, (kind, _, _) in CONTROLLERS.items()}  # controller.name -> Table I name
+C1_KEYS = {"c1/option": "option", "c1/termination": "beta", "c1/tonic": "tonic_c1"}
+R2_KEYS = {"r2/trigger": "event", "r2/tonic": "tonic_r2"}
+MIXER_KEYS = {"mixer/tonic": "tonic_mixed"}
+EXTRA_KEYS = {"contact_aware": C1_KEYS | R2_KEYS | MIXER_KEYS, "ppoc_cpg": C1_KEYS | MIXER_KEYS, "vanilla_ppo": {}}
+
+
+def _env_given() -> bool:
+    """Whether the command line chose the scenario (``env=...``)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    return any(o.partition("=")[0].lstrip("+~") == "env" for o in HydraConfig.get().overrides.task)
+
+
+def record_trained(cfg, steps: int) -> Path:
+    run = Path(cfg.run_dir)
+    if not run.is_dir():
+        raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed an existing run directory")
+    runs = run_dirs(run)
+    if runs != [run]:
+        raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed one run, not a sweep (e.g. {runs[0]})")
+    kind = cfg.controller.name
+    name = TRAINED_NAME[kind]
+    env_cfg = cfg.env if _env_given() else scenario_envs()["test"]
+    if kind == "vanilla_ppo":
+        env_cfg = replace(env_cfg, actuation="direct")
+    tests = cfg.tests or 1
+    if tests < 1:
+        raise ConfigError(f"tests={tests!r} is invalid: allowed an integer >= 1")
+    policy = controller_policy(name, cfg, env_cfg, run)
+    out = Path(cfg.out) if cfg.out else run / f"{name}.rrd"
+    env = snakerl.make_env(replace(env_cfg, episode_steps=steps + 1), num_envs=tests, seed=cfg.seed)
+    extra = EXTRA_KEYS[kind]
+    views = sorted({path.split("/")[0] for path in extra})
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC), \
+            TrajectoryRecorder(out, env, extra_views=views) as recorder:
+        record_rollout(env, policy, recorder, steps, extra_keys=extra)
+    return out
 
 
 @entry
 def main(cfg, raw) -> None:
-    steps = DEFAULT_STEPS if cfg.steps is None else cfg.steps
+    trained = bool(cfg.run_dir)
+    steps = (cfg.budget.eval_max_steps if trained else DEFAULT_STEPS) if cfg.steps is None else cfg.steps
     if steps < 1:
         raise ConfigError(f"steps={steps!r} is invalid: allowed an integer >= 1")
-    out = Path(cfg.out) if cfg.out else run_dir(cfg) / "gait.rrd"
-    env = snakerl.make_env(cfg.env, num_envs=1, seed=cfg.seed)
-    with TrajectoryRecorder(out, env) as recorder:
-        record_rollout(env, open_loop_gait(env), recorder, steps)
+    if trained:
+        out = record_trained(cfg, steps)
+    else:
+        out = Path(cfg.out) if cfg.out else run_dir(cfg) / "gait.rrd"
+        env = snakerl.make_env(cfg.env, num_envs=1, seed=cfg.seed)
+        with TrajectoryRecorder(out, env) as recorder:
+            record_rollout(env, open_loop_gait(env), recorder, steps)
     print(out)
 
 

@@ -1,0 +1,96 @@
+"""The paper's figures, the sweep table and the trained-controller recording, on one smoke run.
+
+One module-scoped smoke pipeline (every stage, budget=smoke, fictitious play made to run both rounds) feeds
+``make_figures`` (Figs. 8, 10, 11), ``experiments/record.py run_dir=...`` (a verified .rrd with C1's option
+and termination, R2's trigger and action and the mixed tonic input); ``experiments/aggregate.py`` folds a
+synthetic two-seed sweep into mean and std.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+from snakerl.config import to_object
+from snakerl.evaluation.metrics import summarise
+from snakerl.evaluation.plots import FIG8, FIG10, FIG11, make_figures, phase_spans, read_history, snapshot_dirs
+
+ROOT = Path(__file__).resolve().parent.parent
+RERUN = str(Path(sys.executable).with_name("rerun"))
+SMOKE = ("budget=smoke", "algo.fp.epsilon=0")  # epsilon 0: fictitious play runs both rounds (R1, C2)
+
+
+def _run(*args: str, timeout: int = 150) -> subprocess.CompletedProcess:
+    env = {**os.environ, "RERUN_ANALYTICS": "0", "OMP_NUM_THREADS": "1"}
+    return subprocess.run(args, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("smoke_run")
+    done = _run(sys.executable, "experiments/train.py", "stage=pipeline", f"run_dir={run}", *SMOKE,
+                f"hydra.run.dir={run / 'hydra'}")
+    assert done.returncode == 0, done.stderr[-3000:]
+    return run
+
+
+def _metrics(success: list[bool], jam: float) -> dict:
+    n = len(success)
+    rec = {"success": np.array(success), "failure": np.where(success, 0, 1), "duration_s": np.full(n, 10.0),
+           "jam_time_s": np.full(n, 10.0 * jam), "distance_m": np.full(n, 1.0)}
+    return summarise(rec, seed=0)
+
+
+def test_figures_table_and_recording(smoke_run, tmp_path):
+    # Figs. 8, 10, 11 from the run; the snapshots in phase order
+    assert [p.name for p in snapshot_dirs(smoke_run)] == ["evaluation", "R1", "C2"]
+    assert [s[0] for s in phase_spans(read_history(smoke_run / "fictitious_play"))] == ["evaluation", "R1", "C2"]
+    with initialize_config_dir(version_base="1.3", config_dir=str(ROOT / "configs")):
+        cfg = to_object(compose(config_name="config", overrides=["env=test", *SMOKE]))
+    written = make_figures(smoke_run, cfg, cfg.env)
+    assert sorted(p.name for p in written) == sorted([FIG8, FIG10, FIG11])
+    for p in written:
+        assert p.parent == smoke_run and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+
+    # aggregate.py on a two-seed sweep: one job dir per seed with metrics.json and Hydra's config
+    sweep = tmp_path / "sweep"
+    for job, (seed, success, jam) in enumerate(((3, [True, False], 0.1), (5, [True, True], 0.3))):
+        (sweep / str(job) / ".hydra").mkdir(parents=True)
+        (sweep / str(job) / ".hydra" / "config.yaml").write_text(f"seed: {seed}\n")
+        metrics = {"obstacle_aware_ppoc_cpg": _metrics(success, jam), "vanilla_ppo": _metrics([False, True], 0.5)}
+        (sweep / str(job) / "metrics.json").write_text(json.dumps(metrics))
+    done = _run(sys.executable, "experiments/aggregate.py", f"sweep_dir={sweep}")
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((sweep / "aggregate.json").read_text())
+    aware = summary["controllers"]["obstacle_aware_ppoc_cpg"]
+    assert aware["jobs"] == 2 and aware["tests"] == 4
+    assert np.isclose(aware["mean"]["success_rate"], 0.75) and np.isclose(aware["std"]["success_rate"], 0.25)
+    assert np.isclose(aware["mean"]["jam_ratio"], 0.2) and np.isclose(aware["std"]["jam_ratio"], 0.1)
+    assert [j["seed"] for j in summary["jobs"].values()] == [3, 5]
+    table = (sweep / "aggregate.md").read_text()
+    assert "0.750 +- 0.250" in table and "0.200 +- 0.100" in table and "(paper)" in table
+    assert table in done.stdout
+    assert (sweep / ".aggregate").is_dir()  # Hydra's own output stays inside the sweep
+
+    # record.py with run_dir: the trained obstacle-aware controller, deterministic, test scenario
+    out = tmp_path / "aware.rrd"
+    done = _run(sys.executable, "experiments/record.py", f"run_dir={smoke_run}", *SMOKE, "steps=20", f"out={out}",
+                f"hydra.run.dir={tmp_path / 'hydra'}")
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.strip().splitlines()[-1] == str(out)
+    verify = _run(RERUN, "rrd", "verify", str(out))
+    assert verify.returncode == 0, verify.stderr
+    printed = _run(RERUN, "rrd", "print", str(out))
+    assert printed.returncode == 0, printed.stderr
+    entities = set(re.findall(r" - (/\S*) - data columns", printed.stdout))
+    expected = {"/c1/option", "/c1/termination", "/r2/trigger", "/r2/tonic/0", "/mixer/tonic/0", "/snake/body",
+                "/obstacles", "/goal/accepting_circle", "/cpg/kf"}
+    assert expected <= entities, sorted(entities)
