@@ -29,13 +29,11 @@ from omegaconf import OmegaConf  # noqa: E402
 
 from snakerl.cli import entry, fail  # noqa: E402
 from snakerl.config import ConfigError  # noqa: E402
-from snakerl.evaluation.metrics import METRICS, PAPER_TABLE_I  # noqa: E402
-from snakerl.evaluation.runner import _mean_over_runs  # noqa: E402
+from snakerl.evaluation.metrics import COLUMNS, METRICS, PAPER_TABLE_I  # noqa: E402
+from snakerl.evaluation.runner import mean_over_runs  # noqa: E402
 
 ALIAS = "sweep_dir"
 HYDRA_SUBDIR = ".aggregate"
-COLUMNS = {"jam_ratio": "Jam ratio", "avg_linear_velocity": "Avg. linear velocity (m/s)",
-           "success_rate": "Success rate", "avg_time_per_goal": "Avg. time per goal (s)"}
 
 
 def rewrite_argv(argv: list[str]) -> list[str]:
@@ -78,7 +76,7 @@ def aggregate(sweep: Path) -> dict:
     if not per_job:
         raise ConfigError(f"{ALIAS}={str(sweep)!r} is invalid: allowed a sweep directory whose job sub-directories "
                           "hold metrics.json (run experiments/evaluate.py or the pipeline first)")
-    folded = _mean_over_runs(per_job)
+    folded = mean_over_runs(per_job)
     controllers = {}
     for name, m in folded.items():
         controllers[name] = {

@@ -12,6 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from snakerl.cli import entry, scenario_envs  # noqa: E402
 from snakerl.config import ConfigError  # noqa: E402
+from snakerl.evaluation.plots import make_figures  # noqa: E402
 from snakerl.evaluation.runner import evaluate_run  # noqa: E402
 
 
@@ -19,7 +20,9 @@ from snakerl.evaluation.runner import evaluate_run  # noqa: E402
 def main(cfg, raw):
     if not cfg.run_dir or not Path(cfg.run_dir).is_dir():
         raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed an existing run or sweep directory")
-    evaluate_run(cfg, scenario_envs()["test"], Path(cfg.run_dir))
+    env_cfg = scenario_envs()["test"]
+    evaluate_run(cfg, env_cfg, Path(cfg.run_dir))
+    make_figures(Path(cfg.run_dir), cfg, env_cfg)
 
 
 if __name__ == "__main__":

@@ -17,8 +17,10 @@ def run_stage(cfg: Config, envs: dict[str, EnvConfig], run_dir: Path) -> None:
     for name in names:
         env_cfg = envs[SCENARIO_OF[name]]
         if name == "evaluate":
+            from snakerl.evaluation.plots import make_figures
             from snakerl.evaluation.runner import evaluate_run
 
             evaluate_run(cfg, env_cfg, run_dir)
+            make_figures(run_dir, cfg, env_cfg)
         else:
             getattr(stages, name)(cfg, env_cfg, run_dir)

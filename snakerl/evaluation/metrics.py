@@ -14,7 +14,9 @@ PAPER_TABLE_I = {  # the paper's Table I, for comparison only
     "vanilla_ppo": {"jam_ratio": 0.279, "avg_linear_velocity": 0.093, "success_rate": 0.74,
                     "avg_time_per_goal": 61.7},
 }
-METRICS = ("jam_ratio", "avg_linear_velocity", "success_rate", "avg_time_per_goal")
+COLUMNS = {"jam_ratio": "Jam ratio", "avg_linear_velocity": "Avg. linear velocity (m/s)",
+           "success_rate": "Success rate", "avg_time_per_goal": "Avg. time per goal (s)"}  # Table I's columns
+METRICS = tuple(COLUMNS)
 BOOTSTRAP = 2000
 
 
@@ -48,8 +50,7 @@ def write_table(metrics: dict, path: Path, tests: int, seed: int, runs: int) -> 
     """Table I laid out as in the paper, our numbers (with 95% intervals) beside the paper's."""
     lines = [f"Performance comparison: {tests} test tasks per controller (5x6 field, 2 m, 0-90 deg), seed {seed}"
              + (f", mean over {runs} runs" if runs > 1 else ""), "",
-             "| Method | Jam ratio | Avg. linear velocity (m/s) | Success rate | Avg. time per goal (s) |",
-             "|---|---|---|---|---|"]
+             "| Method | " + " | ".join(COLUMNS.values()) + " |", "|---" * (len(COLUMNS) + 1) + "|"]
     for name, m in metrics.items():
         cells = [f"{m[k]:.3f} [{m['ci95'][k][0]:.3f}, {m['ci95'][k][1]:.3f}]" for k in METRICS]
         lines.append(f"| {name} (ours) | " + " | ".join(cells) + " |")

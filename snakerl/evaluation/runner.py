@@ -111,7 +111,7 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> dict:
     runs = run_dirs(run_dir)
     per_run = {str(r.relative_to(run_dir)) if r != run_dir else ".": evaluate_one(cfg, env_cfg, r, tests, cfg.seed)
                for r in runs}
-    metrics = per_run["."] if len(runs) == 1 and "." in per_run else _mean_over_runs(per_run)
+    metrics = per_run["."] if len(runs) == 1 and "." in per_run else mean_over_runs(per_run)
     out = Path(cfg.out) if cfg.out else run_dir
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
@@ -120,7 +120,7 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> dict:
     return metrics
 
 
-def _mean_over_runs(per_run: dict[str, dict]) -> dict:
+def mean_over_runs(per_run: dict[str, dict]) -> dict:
     names = [n for n in CONTROLLERS if any(n in r for r in per_run.values())]
     out = {}
     for name in names:
