@@ -1,0 +1,262 @@
+"""Controllers: C1 (option-critic), the tonic mixer, the composed contact-aware policy, the vanilla actor."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from snakerl.config import ControllerConfig
+from snakerl.env.snake_env import c1_feedback_size, observation_size
+from snakerl.policies import TonicMixer, build_controller
+from snakerl.policies.c1 import OptionCriticC1
+from snakerl.policies.vanilla import make_vanilla
+
+torch.set_num_threads(1)
+
+N = 4
+KF = [0.25, 0.5, 1.0]
+B = 7
+
+
+def make_c1(seed: int = 0) -> OptionCriticC1:
+    torch.manual_seed(seed)
+    return OptionCriticC1(N, KF, hidden=8, layers=2, init_log_std=-1.0)
+
+
+def observation(prev_option, seed: int = 1) -> torch.Tensor:
+    """A batch of zeta with the previous option (zeta index 4 + 2n) set to ``prev_option``."""
+    g = torch.Generator().manual_seed(seed)
+    prev = torch.as_tensor(prev_option, dtype=torch.float32)
+    obs = torch.randn(prev.shape[0], observation_size(N), generator=g)
+    obs[:, 4 + 2 * N] = prev
+    return obs
+
+
+def set_heads(c1: OptionCriticC1, term_logit: float | None = None, option_logits: list[float] | None = None):
+    """Make the termination logits and/or the option logits constants (zero weights, fixed bias)."""
+    last = c1.actor.net[-1]
+    kn = c1.k * c1.n
+    with torch.no_grad():
+        if term_logit is not None:
+            last.weight[kn: kn + c1.k] = 0.0
+            last.bias[kn: kn + c1.k] = term_logit
+        if option_logits is not None:
+            last.weight[kn + c1.k:] = 0.0
+            last.bias[kn + c1.k:] = torch.tensor(option_logits)
+
+
+def run_c1(c1, obs):
+    return c1(TensorDict({"observation": obs}, batch_size=[obs.shape[0]]))
+
+
+# ---------------------------------------------------------------------------------------------------- C1
+def test_c1_writes_documented_keys_and_shapes():
+    c1 = make_c1()
+    obs = observation([-1, 0, 1, 2, 0, -1, 1])
+    td = run_c1(c1, obs)
+    shapes = {"c1_action": (B, N), "c1_log_prob": (B, 1), "option": (B, 1), "option_switched": (B, 1),
+              "option_log_prob": (B, 1), "beta": (B, 1), "kf": (B, 1), "c1_feedback": (B, c1_feedback_size(N))}
+    assert set(c1.out_keys) == set(shapes)
+    for key, shape in shapes.items():
+        assert key in td.keys(), key
+        assert td.get(key).shape == shape, (key, td.get(key).shape)
+    assert td["option"].dtype == torch.int64
+    assert td["option_switched"].dtype == torch.bool
+    assert ((td["option"] >= 0) & (td["option"] < len(KF))).all()
+    assert ((td["beta"] >= 0) & (td["beta"] <= 1)).all()
+    for key in ("c1_action", "c1_log_prob", "option_log_prob", "beta", "kf", "c1_feedback"):
+        assert torch.isfinite(td[key]).all(), key
+    # the echo the env copies into the next observation: (a1, option, beta)
+    fb = td["c1_feedback"]
+    assert torch.equal(fb[:, :N], td["c1_action"])
+    assert torch.equal(fb[:, N], td["option"].squeeze(-1).float())
+    assert torch.equal(fb[:, N + 1], td["beta"].squeeze(-1))
+    # the option log-prob is log pi_Omega(option | s)
+    _, _, option_logits, _ = c1.heads(obs)
+    expected = option_logits.log_softmax(-1).gather(-1, td["option"])
+    torch.testing.assert_close(td["option_log_prob"], expected)
+
+
+def test_option_persists_when_beta_says_stay():
+    c1 = make_c1()
+    set_heads(c1, term_logit=-60.0, option_logits=[30.0, -30.0, 0.0])  # beta ~ 1e-26; pi_Omega would pick 0
+    prev = torch.tensor([1, 2, 1, 2, 0, 1, 2])
+    obs = observation(prev)
+    for _ in range(5):
+        td = run_c1(c1, obs)
+        assert torch.equal(td["option"].squeeze(-1), prev)  # read back from observation index 4 + 2n
+        assert not td["option_switched"].any()
+        assert (td["beta"] < 1e-20).all()
+        assert torch.equal(td["kf"].squeeze(-1), torch.tensor(KF)[prev])
+
+
+def test_fresh_option_when_previous_is_none():
+    c1 = make_c1()
+    set_heads(c1, term_logit=-60.0, option_logits=[-30.0, -30.0, 30.0])  # beta says stay, pi_Omega says 2
+    prev = torch.tensor([-1, 0, -1, 1, -1, 0, -1])
+    td = run_c1(c1, observation(prev))
+    fresh = prev < 0
+    option = td["option"].squeeze(-1)
+    switched = td["option_switched"].squeeze(-1)
+    assert torch.equal(switched, fresh)
+    assert (option[fresh] == 2).all()
+    assert torch.equal(option[~fresh], prev[~fresh])
+    assert torch.equal(td["beta"].squeeze(-1)[fresh], torch.ones(int(fresh.sum())))  # no previous option: beta = 1
+
+
+def test_option_terminates_when_beta_says_go():
+    c1 = make_c1()
+    set_heads(c1, term_logit=60.0, option_logits=[-30.0, 30.0, -30.0])  # beta ~ 1, pi_Omega picks 1
+    prev = torch.tensor([0, 2, 0, 2, 0, 2, 0])
+    td = run_c1(c1, observation(prev))
+    assert td["option_switched"].all()
+    assert (td["option"] == 1).all()
+
+
+def test_deterministic_action_is_the_mean_and_repeatable():
+    c1 = make_c1()
+    obs = observation([-1, 0, 1, 2, 0, -1, 1])
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        td1 = run_c1(c1, obs.clone())
+        td2 = run_c1(c1, obs.clone())
+    for key in c1.out_keys:
+        assert torch.equal(td1[key], td2[key]), key
+    means, term_logits, option_logits, prev = c1.heads(obs)
+    option = td1["option"].squeeze(-1)
+    expected_mean = means[torch.arange(B), option]
+    torch.testing.assert_close(td1["c1_action"], expected_mean, rtol=0, atol=0)
+    # deterministic switching: terminate iff beta > 0.5, the fresh option is argmax pi_Omega
+    beta = torch.where(prev >= 0, term_logits.gather(-1, prev.clamp(min=0)[:, None]).squeeze(-1).sigmoid(),
+                       torch.ones(B))
+    switch = beta > 0.5
+    expected_option = torch.where(switch, option_logits.argmax(-1), prev)
+    assert torch.equal(option, expected_option)
+
+
+def test_deterministic_switching_with_high_beta():
+    c1 = make_c1()
+    set_heads(c1, term_logit=3.0, option_logits=[0.1, 0.3, 0.2])  # beta ~ 0.95 > 0.5 -> argmax = 1
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        td = run_c1(c1, observation([0, 2, 0, 2, -1, 0, 2]))
+    assert (td["option"] == 1).all() and td["option_switched"].all()
+
+
+def test_log_probs_match_normal_on_chosen_option():
+    c1 = make_c1()
+    with torch.no_grad():
+        c1.log_std.copy_(torch.linspace(-1.5, 0.5, len(KF) * N).reshape(len(KF), N))  # distinct std per option
+    obs = observation([-1, 0, 1, 2, 0, -1, 1])
+    torch.manual_seed(3)
+    td = run_c1(c1, obs)
+    means, _, _, _ = c1.heads(obs)
+    option = td["option"].squeeze(-1)
+    mean = means[torch.arange(B), option]
+    std = c1.log_std.exp()[option]
+    expected = torch.distributions.Normal(mean, std).log_prob(td["c1_action"]).sum(-1, keepdim=True)
+    torch.testing.assert_close(td["c1_log_prob"], expected)
+    # sampled, not the mean
+    assert not torch.allclose(td["c1_action"], mean)
+
+
+def test_kf_is_the_chosen_options_kf():
+    c1 = make_c1()
+    obs = observation([-1, 0, 1, 2, 0, -1, 1] * 3, seed=5)
+    torch.manual_seed(4)
+    td = c1(TensorDict({"observation": obs}, batch_size=[obs.shape[0]]))
+    option = td["option"].squeeze(-1)
+    assert torch.equal(td["kf"].squeeze(-1), torch.tensor(KF)[option])
+    assert len(set(option.tolist())) > 1  # the check covers more than one option
+
+
+# ---------------------------------------------------------------------------------------------------- mixer
+def mixer_input(event: list[bool]) -> TensorDict:
+    g = torch.Generator().manual_seed(7)
+    b = len(event)
+    return TensorDict({"c1_action": torch.randn(b, N, generator=g) * 2,
+                       "r2_action": torch.randn(b, N, generator=g) * 2,
+                       "kf": torch.rand(b, 1, generator=g) + 0.25,
+                       "event": torch.tensor(event).unsqueeze(-1)}, batch_size=[b])
+
+
+def test_mixer_mixes_only_on_event_steps():
+    w1, w2 = 0.3, 0.7
+    event = [True, False, True, False, False, True]
+    td = TonicMixer(w1, w2, use_r2=True)(mixer_input(event))
+    u1, u2 = torch.sigmoid(td["c1_action"]), torch.sigmoid(td["r2_action"])
+    ev = torch.tensor(event)
+    u = td["tonic_mixed"]
+    assert torch.equal(u[ev], w1 * u1[ev] + w2 * u2[ev])
+    assert torch.equal(u[~ev], u1[~ev])
+    assert torch.equal(td["action"], torch.cat((u, td["kf"]), -1))
+    assert torch.equal(td["action"][:, N:], td["kf"])  # K_f comes from C1 unchanged
+    assert torch.equal(td["tonic_c1"], u1) and torch.equal(td["tonic_r2"], u2)
+    assert td["action"].shape == (len(event), N + 1)
+
+
+def test_mixer_without_r2_is_u1():
+    td = mixer_input([True, False, True])
+    del td["r2_action"]
+    mixer = TonicMixer(0.5, 0.5, use_r2=False)
+    assert "r2_action" not in mixer.in_keys
+    out = mixer(td)
+    u1 = torch.sigmoid(out["c1_action"])
+    assert torch.equal(out["tonic_mixed"], u1)  # even where the event is set
+    assert torch.equal(out["action"], torch.cat((u1, out["kf"]), -1))
+
+
+# ---------------------------------------------------------------------------------------------------- composed
+def test_contact_aware_policy_keeps_players_apart(env_config):
+    env_cfg = env_config("train")
+    ctl = build_controller(ControllerConfig(name="contact_aware", hidden=8, layers=2), env_cfg)
+    assert set(ctl.networks) == {"c1", "r2_actor", "r2_critic"}
+    event = torch.tensor([True, False, True, False, True, False, False])
+    td = TensorDict({"observation": observation([-1, 0, 1, 2, 0, -1, 1]), "event": event[:, None]}, batch_size=[B])
+    torch.manual_seed(0)
+    out = ctl.policy(td)
+    for key in ("c1_action", "c1_log_prob", "r2_action", "r2_log_prob", "option", "kf", "action"):
+        assert key in out.keys(), key
+    assert out["c1_action"].shape == out["r2_action"].shape == (B, N)
+    assert not torch.equal(out["c1_action"], out["r2_action"])
+    assert not torch.equal(out["c1_log_prob"].reshape(B), out["r2_log_prob"].reshape(B))
+    # each log-prob belongs to its own player's action
+    means, _, _, _ = ctl["c1"].heads(out["observation"])
+    option = out["option"].squeeze(-1)
+    c1_lp = torch.distributions.Normal(means[torch.arange(B), option], ctl["c1"].log_std.exp()[option]) \
+        .log_prob(out["c1_action"]).sum(-1)
+    torch.testing.assert_close(out["c1_log_prob"].reshape(B), c1_lp)
+    r2_lp = torch.distributions.Normal(out["r2_loc"], out["r2_scale"]).log_prob(out["r2_action"]).sum(-1)
+    torch.testing.assert_close(out["r2_log_prob"].reshape(B), r2_lp)
+    # the action the env gets is the mix of the two
+    u1, u2 = torch.sigmoid(out["c1_action"]), torch.sigmoid(out["r2_action"])
+    u = torch.where(event[:, None], 0.5 * u1 + 0.5 * u2, u1)
+    torch.testing.assert_close(out["action"], torch.cat((u, out["kf"]), -1), rtol=0, atol=0)
+    # in the env's action bounds
+    assert ((out["action"][:, :N] >= 0) & (out["action"][:, :N] <= 1)).all()
+
+
+def test_ppoc_cpg_policy_has_no_r2(env_config):
+    ctl = build_controller(ControllerConfig(name="ppoc_cpg", hidden=8, layers=2), env_config("free"))
+    assert set(ctl.networks) == {"c1"}
+    out = ctl.policy(TensorDict({"observation": observation([-1] * B)}, batch_size=[B]))
+    assert "r2_action" not in out.keys()
+    torch.testing.assert_close(out["action"][:, :N], torch.sigmoid(out["c1_action"]), rtol=0, atol=0)
+
+
+# ---------------------------------------------------------------------------------------------------- vanilla
+@pytest.mark.parametrize("scale", [1.0, 1000.0])
+def test_vanilla_actor_outputs_bounded_commands_from_state(scale):
+    torch.manual_seed(0)
+    actor, critic = make_vanilla(N, hidden=8, layers=2)
+    assert "state" in actor.in_keys and "observation" not in actor.in_keys
+    state = torch.randn(64, 4 + N) * scale  # large inputs saturate the tanh: still inside [-1, 1]
+    td = actor(TensorDict({"state": state}, batch_size=[64]))
+    assert td["action"].shape == (64, N)
+    assert ((td["action"] >= -1) & (td["action"] <= 1)).all()
+    assert td["action_log_prob"].reshape(-1).shape == (64,)
+    if scale == 1.0:
+        assert torch.isfinite(td["action_log_prob"]).all()
+    assert critic(td)["state_value"].shape == (64, 1)
+    with pytest.raises(RuntimeError):  # it reads `state` (4 + n entries), not the full observation
+        actor(TensorDict({"state": torch.randn(3, observation_size(N))}, batch_size=[3]))
