@@ -202,7 +202,7 @@ class SnakeEnv(EnvBase):
     def _window_torques(self, action: torch.Tensor) -> tuple[np.ndarray, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Chamber torques [N, K, n] for the control window, plus (psi_end, u_e, kf)."""
         k = self.cfg.substeps
-        act = action.to(torch.float64)
+        act = action.detach().to(torch.float64)
         if self.cfg.actuation == "cpg":
             u_e = act[:, : self.n].clamp(0.0, 1.0)
             kf = act[:, self.n:].clamp(self.cfg.cpg.kf_min, self.cfg.cpg.kf_max)

@@ -23,6 +23,7 @@ from snakerl.policies.networks import scaled_mlp
 
 
 TERMINATION_BIAS = -2.0
+INITIAL_MEAN_SCALE = 0.01
 
 
 def c1_input_size(n_links: int) -> int:
@@ -51,8 +52,15 @@ class OptionCriticC1(TensorDictModuleBase):
         self.log_std = nn.Parameter(torch.full((self.k, n_links), float(init_log_std)))
         self.critic = scaled_mlp(scale, self.k, hidden, layers)  # Q_Omega(s, o) for every option
         self.register_buffer("kf_values", torch.tensor(kf_options, dtype=torch.float32))
-        with torch.no_grad():  # start with beta ~ 0.12: options last ~8 steps instead of switching at random
-            self.actor.net[-1].bias[self.k * n_links: self.k * n_links + self.k] = TERMINATION_BIAS
+        with torch.no_grad():
+            out = self.actor.net[-1]
+            kn = self.k * n_links
+            # tonic means start near 0 (u = 0.5, the balanced gait): random initial biases made every snake
+            # circle, and the first thing PPO learned was to slow down rather than to steer
+            out.weight[:kn] *= INITIAL_MEAN_SCALE
+            out.bias[:kn] = 0.0
+            # beta ~ 0.12 at the start: options last ~8 steps instead of switching at random
+            out.bias[kn: kn + self.k] = TERMINATION_BIAS
 
     def heads(self, observation: torch.Tensor):
         """(means [.., K, n], termination logits [.., K], option logits [.., K], previous option [..])."""

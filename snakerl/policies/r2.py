@@ -6,17 +6,23 @@ policy loss counts only those steps (snakerl.training.learners).
 
 from __future__ import annotations
 
+import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import IndependentNormal, NormalParamExtractor, ProbabilisticActor, ValueOperator
 
 from snakerl.env.snake_env import observation_scale
+from snakerl.policies.c1 import INITIAL_MEAN_SCALE
 from snakerl.policies.networks import scaled_mlp
 
 
 def make_r2(n_links: int, hidden: int, layers: int) -> tuple[ProbabilisticActor, ValueOperator]:
     scale = observation_scale(n_links)
-    net = nn.Sequential(scaled_mlp(scale, 2 * n_links, hidden, layers), NormalParamExtractor())
+    body = scaled_mlp(scale, 2 * n_links, hidden, layers)
+    with torch.no_grad():  # a2 starts near 0 (u2 = 0.5): a random R2 must not bias the gait by itself
+        body.net[-1].weight[:n_links] *= INITIAL_MEAN_SCALE
+        body.net[-1].bias[:n_links] = 0.0
+    net = nn.Sequential(body, NormalParamExtractor())
     module = TensorDictModule(net, in_keys=["observation"], out_keys=["r2_loc", "r2_scale"])
     actor = ProbabilisticActor(module, in_keys={"loc": "r2_loc", "scale": "r2_scale"}, out_keys=["r2_action"],
                                distribution_class=IndependentNormal, return_log_prob=True,

@@ -63,14 +63,21 @@ def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float) 
     return out
 
 
-def write_run_info(run_dir: Path, seed: int, state: "RunState") -> None:
-    """run.json: the command, seed, git commit, wall time and env steps behind the files beside it."""
+def git_commit() -> str:
+    """The commit of the code this process runs (read once, when training starts)."""
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
-                                cwd=Path(__file__).parent).stdout.strip()
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
+                             cwd=Path(__file__).parent)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, timeout=10, cwd=Path(__file__).parent).stdout.strip()
+        return out.stdout.strip() + ("+uncommitted" if dirty else "")
     except (OSError, subprocess.SubprocessError):
-        commit = ""
-    info = {"command": " ".join(["python", *sys.argv]), "seed": seed, "git_commit": commit,
+        return ""
+
+
+def write_run_info(run_dir: Path, seed: int, state: "RunState") -> None:
+    """run.json: the command, seed, git commit(s), wall time and env steps behind the files beside it."""
+    info = {"command": " ".join(["python", *sys.argv]), "seed": seed, "git_commits": state.commits,
             "wall_time_s": round(state.wall_s, 1), "env_steps": state.frames, "iterations": state.iteration,
             "env_steps_per_s": round(state.frames / state.wall_s, 1) if state.wall_s else None}
     (run_dir / "run.json").write_text(json.dumps(info, indent=2) + "\n")
@@ -84,6 +91,7 @@ class RunState:
     frames: int = 0
     level: int = 0
     wall_s: float = 0.0  # training wall time summed over every (resumed) process
+    commits: list[str] = field(default_factory=list)  # code of each process that worked on the run
     history: list[dict] = field(default_factory=list)
     phases: dict[str, dict] = field(default_factory=dict)  # name -> {"frames", "done", "value"}
 
@@ -106,6 +114,9 @@ class Trainer:
         path = self.run_dir / CHECKPOINT
         if path.exists():
             self._restore(load(path))
+        commit = git_commit()
+        if commit not in self.state.commits:
+            self.state.commits.append(commit)
 
     # ------------------------------------------------------------------ checkpoints
     def _restore(self, ckpt: dict) -> None:

@@ -14,6 +14,8 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+import torch
+
 from snakerl import make_env
 from snakerl.config import Config, ConfigError, EnvConfig
 from snakerl.policies import Controller, build_controller
@@ -43,6 +45,8 @@ def load_networks(controller: Controller, stage_dir: Path, names: list[str]) -> 
 
 
 def _controller(cfg: Config, name: str, env_cfg: EnvConfig) -> Controller:
+    """The stage's controller, its initial weights drawn from the run's seed."""
+    torch.manual_seed(cfg.seed)
     return build_controller(replace(cfg.controller, name=name), env_cfg)
 
 
