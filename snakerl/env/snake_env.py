@@ -56,10 +56,18 @@ def observation_scale(n_links: int) -> torch.Tensor:
     return torch.tensor([v for part in parts for v in part], dtype=DTYPE)
 
 
-def heading_of(qpos: np.ndarray) -> np.ndarray:
-    """Yaw of the head from its free-joint quaternion (w, x, y, z)."""
+def heading_of(qpos: np.ndarray, bend: np.ndarray | None = None) -> np.ndarray:
+    """The snake's locomotion direction: the mean yaw of its n+1 rigid bodies.
+
+    The head's yaw comes from its free-joint quaternion (w, x, y, z); body i is turned from the head by the
+    bending of links 1..i (the hinges turn about z only), ``bend`` [N, n] in rad. Averaging over the bodies
+    cancels most of the wave, where the head alone swings by tens of degrees every cycle.
+    """
     w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
-    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    head = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    if bend is None:
+        return head
+    return head + np.cumsum(bend, axis=1).sum(axis=1) / (bend.shape[1] + 1)
 
 
 class SnakeEnv(EnvBase):
@@ -175,7 +183,7 @@ class SnakeEnv(EnvBase):
         self.pressure[torch.from_numpy(mask)] = 0.0
         qpos = self.physics.qpos
         self.position[mask] = qpos[mask, :2]
-        self.heading[mask] = heading_of(qpos[mask])
+        self.heading[mask] = heading_of(qpos[mask])  # straight after a reset
         self.task.steps[mask] = 0
         self.feedback[mask] = 0.0
         self.feedback[mask, self.n] = -1.0
@@ -231,7 +239,7 @@ class SnakeEnv(EnvBase):
         qpos = self.physics.qpos
         velocity = com_velocity[:, :2]
         head_velocity = np.where(diverged[:, None], 0.0, (qpos[:, :2] - self.position) / dt)
-        self.position, self.heading = qpos[:, :2].copy(), heading_of(qpos)
+        self.position, self.heading = qpos[:, :2].copy(), heading_of(qpos, curvature_rad)
         rho, theta = self._goal_geometry()
         rho_dot, theta_dot = (rho - self.rho) / dt, wrap_angle(theta - self.theta) / dt
         self.rho, self.theta = rho, theta
