@@ -35,7 +35,7 @@ from snakerl.training.learners import Learner
 
 CHECKPOINT = "checkpoint.pt"
 CURRICULUM_WINDOW = 10  # iterations
-CURRICULUM_TASKS = 64
+CURRICULUM_TASKS = 128  # tasks ended over the window: slow snakes end few tasks and must not pass
 
 
 def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float) -> dict[str, float]:
