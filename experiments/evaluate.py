@@ -1,6 +1,9 @@
-"""Evaluate the trained controllers of a run (or of every run in a sweep) on the test scenario: Table I.
+"""Evaluate the trained controllers of a run (or of every run in a sweep): Table I.
 
     python experiments/evaluate.py run_dir=results/paper tests=100 seed=0 out=results/paper
+    python experiments/evaluate.py run_dir=results/pretrain env=free env.goal.level=2   # another scenario
+
+The test scenario is used unless ``env=`` is given; the figures are drawn for the test scenario only.
 """
 
 from __future__ import annotations
@@ -9,6 +12,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from hydra.core.hydra_config import HydraConfig  # noqa: E402
 
 from snakerl.cli import entry, scenario_envs  # noqa: E402
 from snakerl.config import ConfigError  # noqa: E402
@@ -20,9 +25,11 @@ from snakerl.evaluation.runner import evaluate_run  # noqa: E402
 def main(cfg, raw):
     if not cfg.run_dir or not Path(cfg.run_dir).is_dir():
         raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed an existing run or sweep directory")
-    env_cfg = scenario_envs()["test"]
+    chosen = any(o.startswith("env=") for o in HydraConfig.get().overrides.task)
+    env_cfg = cfg.env if chosen else scenario_envs()["test"]
     evaluate_run(cfg, env_cfg, Path(cfg.run_dir))
-    make_figures(Path(cfg.run_dir), cfg, env_cfg)
+    if env_cfg.scenario == "test":
+        make_figures(Path(cfg.run_dir), cfg, env_cfg)
 
 
 if __name__ == "__main__":

@@ -46,14 +46,22 @@ def summarise(rec: dict, seed: int = 0) -> dict:
     return point | {"tests": n, "ci95": ci, "failures": failures}
 
 
-def write_table(metrics: dict, path: Path, tests: int, seed: int, runs: int) -> None:
-    """Table I laid out as in the paper, our numbers (with 95% intervals) beside the paper's."""
-    lines = [f"Performance comparison: {tests} test tasks per controller (5x6 field, 2 m, 0-90 deg), seed {seed}"
+def scenario_text(env_cfg) -> str:
+    ob, goal = env_cfg.obstacles, env_cfg.goal
+    field = f"{ob.rows}x{ob.cols} field" if ob.enabled else "no obstacles"
+    return (f"{env_cfg.scenario} scenario: {field}, goal {goal.distance:g} m at {goal.angle_min_deg:g}-"
+            f"{goal.angle_max_deg:g} deg, accepting radius {goal.accept_radii[goal.level]:g} m")
+
+
+def write_table(metrics: dict, path: Path, tests: int, seed: int, runs: int, scenario: str, paper: bool) -> None:
+    """Table I laid out as in the paper, our numbers (with 95% intervals) beside the paper's (``paper``: only
+    for the test scenario, which is what the paper's table measures)."""
+    lines = [f"Performance comparison: {tests} tasks per controller ({scenario}), seed {seed}"
              + (f", mean over {runs} runs" if runs > 1 else ""), "",
              "| Method | " + " | ".join(COLUMNS.values()) + " |", "|---" * (len(COLUMNS) + 1) + "|"]
     for name, m in metrics.items():
         cells = [f"{m[k]:.3f} [{m['ci95'][k][0]:.3f}, {m['ci95'][k][1]:.3f}]" for k in METRICS]
         lines.append(f"| {name} (ours) | " + " | ".join(cells) + " |")
-        if name in PAPER_TABLE_I:
+        if paper and name in PAPER_TABLE_I:
             lines.append(f"| {name} (paper) | " + " | ".join(f"{PAPER_TABLE_I[name][k]}" for k in METRICS) + " |")
     path.write_text("\n".join(lines) + "\n")

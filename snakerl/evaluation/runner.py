@@ -19,7 +19,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from snakerl import make_env
 from snakerl.config import Config, ConfigError, EnvConfig
-from snakerl.evaluation.metrics import summarise, write_table
+from snakerl.evaluation.metrics import scenario_text, summarise, write_table
 from snakerl.policies import build_controller
 from snakerl.training.stages import FINAL_FILES, load_networks
 
@@ -115,7 +115,8 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> dict:
     out = Path(cfg.out) if cfg.out else run_dir
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    write_table(metrics, out / "table.md", tests=tests, seed=cfg.seed, runs=len(runs))
+    write_table(metrics, out / "table.md", tests=tests, seed=cfg.seed, runs=len(runs), scenario=scenario_text(env_cfg),
+                paper=env_cfg.scenario == "test")
     print((out / "table.md").read_text())
     return metrics
 
