@@ -26,7 +26,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from snakerl.config import EnvConfig, to_object
+from snakerl.config import EnvConfig
 from snakerl.cpg import MatsuokaCPG
 from snakerl.env import reward as apf
 from snakerl.env.task import FAILURE_NONE, TaskState, obstacle_field, sample_goals, update_rules, wrap_angle
@@ -101,8 +101,8 @@ class SnakeEnv(EnvBase):
         else:
             self.action_spec = Bounded(low=-1.0, high=1.0, shape=(*b, n), dtype=DTYPE)
         sizes = {"observation": observation_size(n), "state": 4 + n, "contact_force": 2 * (n + 1), "obstacle": 2,
-                 "curvature": n, "cpg_output": n, "head_position": 2, "head_velocity": 2, "velocity": 2, "goal_position": 2,
-                 "tonic_input": n, "kf": 1, "r_goal": 1, "r_att": 1, "r_rep": 1}
+                 "curvature": n, "cpg_output": n, "head_position": 2, "head_velocity": 2, "velocity": 2,
+                 "goal_position": 2, "tonic_input": n, "kf": 1, "r_goal": 1, "r_att": 1, "r_rep": 1}
         spec = {k: Unbounded(shape=(*b, sizes[k]), dtype=DTYPE) for k in VECTOR_KEYS}
         spec.update({k: Binary(n=1, shape=(*b, 1), dtype=torch.bool) for k in FLAG_KEYS})
         spec["failure"] = Categorical(3, shape=(*b, 1), dtype=torch.int64)
@@ -151,7 +151,6 @@ class SnakeEnv(EnvBase):
         self.task.goal[mask] = goals
         self.task.jam_timer[mask] = 0.0
         self.task.miss_count[mask] = 0
-        self.task.task_steps[mask] = 0
         if self.snake.n_obstacles:
             field = obstacle_field(self.cfg, self.position[mask], goals, self.rng)
             self.obstacles[mask] = field
@@ -255,7 +254,6 @@ class SnakeEnv(EnvBase):
         jammed, failure = update_rules(self.cfg, self.task, head_contact, speed, (velocity * to_goal).sum(1),
                                        reached)
         self.task.steps += 1
-        self.task.task_steps += 1
         truncated = self.task.steps >= self.cfg.episode_steps
 
         if diverged.any():

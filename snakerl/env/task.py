@@ -51,12 +51,11 @@ class TaskState:
     jam_timer: np.ndarray  # s with head contact and low speed
     miss_count: np.ndarray  # consecutive steps moving away from the goal
     steps: np.ndarray  # steps in this episode
-    task_steps: np.ndarray  # steps in this task (goal)
 
     @classmethod
     def zeros(cls, n: int, level: int) -> "TaskState":
         return cls(np.zeros((n, 2)), np.full(n, level), np.zeros(n), np.zeros(n, dtype=np.int64),
-                   np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64))
+                   np.zeros(n, dtype=np.int64))
 
 
 def sample_goals(cfg: EnvConfig, position: np.ndarray, heading: np.ndarray, rng: np.random.Generator) -> np.ndarray:
