@@ -244,7 +244,7 @@ class ControllerConfig:
     hidden: int = 128
     layers: int = 4  # linear layers per network: 3 hidden of `hidden` units and the output layer
     kf_options: list[float] = field(default_factory=lambda: [0.25, 0.5, 1.0])
-    init_log_std: float = -1.0
+    init_log_std: float = -2.0
     mixing: MixingConfig = field(default_factory=MixingConfig)
 
     def __post_init__(self) -> None:
