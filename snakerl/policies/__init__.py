@@ -8,6 +8,7 @@ so either can learn while the other is frozen.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
@@ -40,7 +41,7 @@ def build_controller(cfg: ControllerConfig, env_cfg: EnvConfig) -> Controller:
     use_r2 = cfg.name == "contact_aware"
     mixer = TonicMixer(cfg.mixing.w1, cfg.mixing.w2, use_r2=use_r2)
     if use_r2:
-        r2_actor, r2_critic = make_r2(n, cfg.hidden, cfg.layers)
+        r2_actor, r2_critic = make_r2(n, cfg.hidden, cfg.layers, math.exp(cfg.init_log_std))
         networks.update(r2_actor=r2_actor, r2_critic=r2_critic)
         policy = TensorDictSequential(c1, r2_actor, mixer)
     else:

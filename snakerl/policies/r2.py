@@ -16,13 +16,14 @@ from snakerl.policies.c1 import INITIAL_MEAN_SCALE
 from snakerl.policies.networks import scaled_mlp
 
 
-def make_r2(n_links: int, hidden: int, layers: int) -> tuple[ProbabilisticActor, ValueOperator]:
+def make_r2(n_links: int, hidden: int, layers: int, init_std: float) -> tuple[ProbabilisticActor, ValueOperator]:
+    """Actor (a2 ~ N(loc(zeta), scale(zeta)), scale starting at ``init_std``) and critic, both reading all of zeta."""
     scale = observation_scale(n_links)
     body = scaled_mlp(scale, 2 * n_links, hidden, layers)
     with torch.no_grad():  # a2 starts near 0 (u2 = 0.5): a random R2 must not bias the gait by itself
         body.net[-1].weight[:n_links] *= INITIAL_MEAN_SCALE
         body.net[-1].bias[:n_links] = 0.0
-    net = nn.Sequential(body, NormalParamExtractor())
+    net = nn.Sequential(body, NormalParamExtractor(scale_mapping=f"biased_softplus_{init_std}"))
     module = TensorDictModule(net, in_keys=["observation"], out_keys=["r2_loc", "r2_scale"])
     actor = ProbabilisticActor(module, in_keys={"loc": "r2_loc", "scale": "r2_scale"}, out_keys=["r2_action"],
                                distribution_class=IndependentNormal, return_log_prob=True,
