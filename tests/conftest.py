@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import functools
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 os.environ["RERUN_ANALYTICS"] = "0"
@@ -51,3 +53,19 @@ def drive(env, action: torch.Tensor, steps: int, td=None):
 @pytest.fixture(name="drive", scope="session")
 def drive_fixture():
     return drive
+
+
+SMOKE_PIPELINE = ("budget=smoke", "algo.fp.epsilon=0")  # epsilon 0: fictitious play runs both rounds (R1, C2)
+
+
+@pytest.fixture(scope="session")
+def smoke_pipeline(tmp_path_factory) -> Path:
+    """One run of the whole pipeline through the CLI at budget=smoke, shared by the tests that read it."""
+    run = tmp_path_factory.mktemp("smoke_pipeline")
+    root = Path(CONFIG_DIR).parent
+    env = {**os.environ, "RERUN_ANALYTICS": "0", "OMP_NUM_THREADS": "1"}
+    done = subprocess.run([sys.executable, str(root / "experiments" / "train.py"), "stage=pipeline", f"run_dir={run}",
+                           *SMOKE_PIPELINE, f"hydra.run.dir={run / 'hydra'}"], cwd=root, env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return run

@@ -25,21 +25,12 @@ from snakerl.evaluation.plots import FIG8, FIG10, FIG11, make_figures, phase_spa
 
 ROOT = Path(__file__).resolve().parent.parent
 RERUN = str(Path(sys.executable).with_name("rerun"))
-SMOKE = ("budget=smoke", "algo.fp.epsilon=0")  # epsilon 0: fictitious play runs both rounds (R1, C2)
+from conftest import SMOKE_PIPELINE as SMOKE  # noqa: E402
 
 
 def _run(*args: str, timeout: int = 150) -> subprocess.CompletedProcess:
     env = {**os.environ, "RERUN_ANALYTICS": "0", "OMP_NUM_THREADS": "1"}
     return subprocess.run(args, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
-
-
-@pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory) -> Path:
-    run = tmp_path_factory.mktemp("smoke_run")
-    done = _run(sys.executable, "experiments/train.py", "stage=pipeline", f"run_dir={run}", *SMOKE,
-                f"hydra.run.dir={run / 'hydra'}")
-    assert done.returncode == 0, done.stderr[-3000:]
-    return run
 
 
 def _metrics(success: list[bool], jam: float) -> dict:
@@ -49,16 +40,16 @@ def _metrics(success: list[bool], jam: float) -> dict:
     return summarise(rec, seed=0)
 
 
-def test_figures_table_and_recording(smoke_run, tmp_path):
+def test_figures_table_and_recording(smoke_pipeline, tmp_path):
     # Figs. 8, 10, 11 from the run; the snapshots in phase order
-    assert [p.name for p in snapshot_dirs(smoke_run)] == ["evaluation", "R1", "C2"]
-    assert [s[0] for s in phase_spans(read_history(smoke_run / "fictitious_play"))] == ["evaluation", "R1", "C2"]
+    assert [p.name for p in snapshot_dirs(smoke_pipeline)] == ["evaluation", "R1", "C2"]
+    assert [s[0] for s in phase_spans(read_history(smoke_pipeline / "fictitious_play"))] == ["evaluation", "R1", "C2"]
     with initialize_config_dir(version_base="1.3", config_dir=str(ROOT / "configs")):
         cfg = to_object(compose(config_name="config", overrides=["env=test", *SMOKE]))
-    written = make_figures(smoke_run, cfg, cfg.env)
+    written = make_figures(smoke_pipeline, cfg, cfg.env)
     assert sorted(p.name for p in written) == sorted([FIG8, FIG10, FIG11])
     for p in written:
-        assert p.parent == smoke_run and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+        assert p.parent == smoke_pipeline and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
 
     # aggregate.py on a two-seed sweep: one job dir per seed with metrics.json and Hydra's config
     sweep = tmp_path / "sweep"
@@ -82,7 +73,7 @@ def test_figures_table_and_recording(smoke_run, tmp_path):
 
     # record.py with run_dir: the trained obstacle-aware controller, deterministic, test scenario
     out = tmp_path / "aware.rrd"
-    done = _run(sys.executable, "experiments/record.py", f"run_dir={smoke_run}", *SMOKE, "steps=20", f"out={out}",
+    done = _run(sys.executable, "experiments/record.py", f"run_dir={smoke_pipeline}", *SMOKE, "steps=20", f"out={out}",
                 f"hydra.run.dir={tmp_path / 'hydra'}")
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stdout.strip().splitlines()[-1] == str(out)

@@ -20,37 +20,29 @@ def train(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=600)
 
 
-@pytest.fixture(scope="module")
-def pipeline_run(tmp_path_factory) -> Path:
-    run = tmp_path_factory.mktemp("pipeline")
-    result = train("budget=smoke", f"run_dir={run}", f"hydra.run.dir={run}/hydra")
-    assert result.returncode == 0, result.stderr[-3000:]
-    return run
-
-
-def test_pipeline_writes_table_for_three_controllers(pipeline_run):
-    metrics = json.loads((pipeline_run / "metrics.json").read_text())
+def test_pipeline_writes_table_for_three_controllers(smoke_pipeline):
+    metrics = json.loads((smoke_pipeline / "metrics.json").read_text())
     assert set(metrics) == {"obstacle_aware_ppoc_cpg", "obstacle_free_ppoc_cpg", "vanilla_ppo"}
     for name, m in metrics.items():
         assert KEYS <= set(m), name
         assert m["tests"] == 2
         assert 0.0 <= m["success_rate"] <= 1.0 and 0.0 <= m["jam_ratio"] <= 1.0
         assert m["avg_linear_velocity"] >= 0.0
-    table = (pipeline_run / "table.md").read_text()
+    table = (smoke_pipeline / "table.md").read_text()
     assert "obstacle_aware_ppoc_cpg (paper) | 0.165" in table
 
 
-def test_pipeline_runs_algorithm_1(pipeline_run):
+def test_pipeline_runs_algorithm_1(smoke_pipeline):
     """V^0 from the frozen evaluation, then alternating R- and C-phases, each leaving a snapshot."""
-    fp = json.loads((pipeline_run / "fictitious_play" / "fictitious_play.json").read_text())
+    fp = json.loads((smoke_pipeline / "fictitious_play" / "fictitious_play.json").read_text())
     assert len(fp["V"]) == len(fp["rounds"]) + 1
     assert [r["player"] for r in fp["rounds"]] == ["R2", "C1"][: len(fp["rounds"])]
-    snapshots = {p.name for p in (pipeline_run / "fictitious_play" / "snapshots").iterdir()}
+    snapshots = {p.name for p in (smoke_pipeline / "fictitious_play" / "snapshots").iterdir()}
     assert {"evaluation", "R1"} <= snapshots
     for stage, files in {"pretrain": ["c1.pt"], "vanilla": ["vanilla.pt"], "fictitious_play": ["c1.pt", "r2.pt"],
                          "single_player": ["c1.pt"]}.items():
         for f in files + ["checkpoint.pt", "curves.csv", "curves.png", "run.json"]:
-            assert (pipeline_run / stage / f).exists(), (stage, f)
+            assert (smoke_pipeline / stage / f).exists(), (stage, f)
 
 
 def test_sweep_runs_one_job_per_seed(tmp_path):
