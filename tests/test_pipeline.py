@@ -8,7 +8,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = {"jam_ratio", "avg_linear_velocity", "success_rate", "avg_time_per_goal", "tests", "ci95"}
