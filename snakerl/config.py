@@ -318,8 +318,8 @@ class BudgetConfig:
 
     num_envs: int = 32
     frames_per_batch: int = 4096
-    pretrain_frames: int = 2_000_000
-    vanilla_frames: int = 2_000_000
+    pretrain_frames: int = 1_500_000
+    vanilla_frames: int = 1_500_000
     checkpoint_every: int = 10  # iterations per segment; a checkpoint ends each segment
     eval_tests: int = 100
     eval_max_steps: int = 1200  # control steps an evaluation task may take before it counts as failed

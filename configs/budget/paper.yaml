@@ -3,8 +3,8 @@
 budget:
   num_envs: 32
   frames_per_batch: 4096
-  pretrain_frames: 2000000
-  vanilla_frames: 2000000
+  pretrain_frames: 1500000
+  vanilla_frames: 1500000
   checkpoint_every: 10
   eval_tests: 100
   eval_max_steps: 1200
