@@ -4,3 +4,5 @@ defaults:
   - _self_
 
 scenario: train
+goal:
+  level: 2              # fictitious play starts from the pretrained C1, which finished its curriculum
