@@ -1,0 +1,3 @@
+- run_dir=results/paper
+- tests=100
+- seed=0

@@ -1,0 +1,5 @@
+- run_dir=results/pretrain
+- env=free
+- env.goal.level=2
+- tests=100
+- seed=0

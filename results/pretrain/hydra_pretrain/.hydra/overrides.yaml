@@ -1,0 +1,5 @@
+- stage=pretrain
+- seed=0
+- run_dir=results/pretrain
+- env.num_threads=2
+- budget.pretrain_frames=1500000

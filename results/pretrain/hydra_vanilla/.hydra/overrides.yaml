@@ -1,0 +1,5 @@
+- stage=vanilla
+- seed=0
+- run_dir=results/pretrain
+- env.num_threads=1
+- budget.vanilla_frames=1500000
