@@ -13,9 +13,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hydra.core.hydra_config import HydraConfig  # noqa: E402
-
-from snakerl.cli import entry, scenario_envs  # noqa: E402
+from snakerl.cli import entry, env_chosen, scenario_envs  # noqa: E402
 from snakerl.config import ConfigError  # noqa: E402
 from snakerl.evaluation.plots import make_figures  # noqa: E402
 from snakerl.evaluation.runner import evaluate_run  # noqa: E402
@@ -25,8 +23,7 @@ from snakerl.evaluation.runner import evaluate_run  # noqa: E402
 def main(cfg, raw):
     if not cfg.run_dir or not Path(cfg.run_dir).is_dir():
         raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed an existing run or sweep directory")
-    chosen = any(o.startswith("env=") for o in HydraConfig.get().overrides.task)
-    env_cfg = cfg.env if chosen else scenario_envs()["test"]
+    env_cfg = cfg.env if env_chosen() else scenario_envs()["test"]
     evaluate_run(cfg, env_cfg, Path(cfg.run_dir))
     if env_cfg.scenario == "test":
         make_figures(Path(cfg.run_dir), cfg, env_cfg)

@@ -35,7 +35,7 @@ import torch  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
 
 import snakerl  # noqa: E402
-from snakerl.cli import entry, run_dir, scenario_envs  # noqa: E402
+from snakerl.cli import entry, env_chosen, run_dir, scenario_envs  # noqa: E402
 from snakerl.config import ConfigError  # noqa: E402
 from snakerl.evaluation.runner import CONTROLLERS, controller_policy, run_dirs  # noqa: E402
 from snakerl.viz import TrajectoryRecorder, open_loop_gait, record_rollout  # noqa: E402
@@ -48,13 +48,6 @@ MIXER_KEYS = {"mixer/tonic": "tonic_mixed"}
 EXTRA_KEYS = {"contact_aware": C1_KEYS | R2_KEYS | MIXER_KEYS, "ppoc_cpg": C1_KEYS | MIXER_KEYS, "vanilla_ppo": {}}
 
 
-def _env_given() -> bool:
-    """Whether the command line chose the scenario (``env=...``)."""
-    from hydra.core.hydra_config import HydraConfig
-
-    return any(o.partition("=")[0].lstrip("+~") == "env" for o in HydraConfig.get().overrides.task)
-
-
 def record_trained(cfg, steps: int) -> Path:
     run = Path(cfg.run_dir)
     if not run.is_dir():
@@ -64,7 +57,7 @@ def record_trained(cfg, steps: int) -> Path:
         raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed one run, not a sweep (e.g. {runs[0]})")
     kind = cfg.controller.name
     name = TRAINED_NAME[kind]
-    env_cfg = cfg.env if _env_given() else scenario_envs()["test"]
+    env_cfg = cfg.env if env_chosen() else scenario_envs()["test"]
     if kind == "vanilla_ppo":
         env_cfg = replace(env_cfg, actuation="direct")
     tests = cfg.tests or 1

@@ -64,6 +64,13 @@ def scenario_envs() -> dict:
     return {name: to_object(compose("config", overrides=[f"env={name}", *overrides])).env for name in SCENARIOS}
 
 
+def env_chosen() -> bool:
+    """Whether the command line chose the scenario (``env=...``) rather than leaving the default."""
+    from hydra.core.hydra_config import HydraConfig
+
+    return any(o.partition("=")[0].lstrip("+~") == "env" for o in HydraConfig.get().overrides.task)
+
+
 def run_dir(cfg: Config) -> Path:
     """The run directory: ``run_dir`` if set, else Hydra's output directory."""
     if cfg.run_dir:
