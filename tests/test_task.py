@@ -131,7 +131,7 @@ def test_reaching_the_goal_samples_a_new_one(env_config, drive):
     obstacle field are sampled at the goal distance from the head; snake 1 keeps its task."""
     env = make_env(env_config("train"), num_envs=2, seed=0)
     td = env.reset()
-    env.task.goal[0] = env.position[0] + [0.1, 0.0]
+    env.task.goal[0] = env.position[0] + [env.radii[env.task.level[0]] / 2, 0.0]  # inside the accepting circle
     goals, obstacles = env.task.goal.copy(), env.physics.obstacles.copy()
     _, out = drive(env, torch.tensor([BALANCED] * 2), 1, td)
     out = out[:, 0]
