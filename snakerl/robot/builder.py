@@ -145,7 +145,7 @@ def build_snake(cfg: EnvConfig) -> SnakeModel:
         com_velocity_slice=slice(n_touch + r.n_links, n_touch + r.n_links + 3),
         head_body=model.body("body0").id,
         rigid_bodies=tuple(model.body(f"body{i}").id for i in range(r.n_links + 1)),
-        link_bodies=tuple(b.name and model.body(b.name).id for b in links),
+        link_bodies=tuple(model.body(b.name).id for b in links),
     )
 
 
