@@ -1,0 +1,3 @@
+- seed=1
+- run_dir=results/paper/seed1
+- env.num_threads=1

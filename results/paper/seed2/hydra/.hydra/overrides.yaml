@@ -1,0 +1,3 @@
+- seed=2
+- run_dir=results/paper/seed2
+- env.num_threads=1
