@@ -34,7 +34,8 @@ def _run(*args: str, timeout: int = 150) -> subprocess.CompletedProcess:
 
 def _metrics(success: list[bool], jam: float) -> dict:
     n = len(success)
-    rec = {"success": np.array(success), "failure": np.where(success, 0, 1), "duration_s": np.full(n, 10.0),
+    rec = {"success": np.array(success), "failure": np.where(success, 0, 1), "stalled": np.zeros(n, dtype=bool),
+           "duration_s": np.full(n, 10.0),
            "jam_time_s": np.full(n, 10.0 * jam), "distance_m": np.full(n, 1.0)}
     return summarise(rec, seed=0)
 
@@ -84,3 +85,17 @@ def test_figures_table_and_recording(smoke_pipeline, tmp_path):
     expected = {"/c1/option", "/c1/termination", "/r2/trigger", "/r2/tonic/0", "/mixer/tonic/0", "/snake/body",
                 "/obstacles", "/goal/accepting_circle", "/cpg/kf"}
     assert expected <= entities, sorted(entities)
+
+
+def test_stalled_timeouts_are_the_ones_that_went_nowhere():
+    from snakerl.evaluation.runner import stalled
+
+    t = np.arange(101, dtype=float)[:, None]
+    swing = 0.3 * np.sin(2 * np.pi * t / 10)
+    drifting = np.concatenate((swing, 0.03 * t), axis=1)  # swings and drifts 0.9 m in 30 steps
+    parked = np.concatenate((swing, np.zeros_like(t)), axis=1)  # swings as far, goes nowhere
+    positions = np.stack((drifting, parked, parked), axis=1)
+    positions[41:, 2] = positions[40, 2]  # test 2 ended at step 40 (not a timeout)
+    steps, timed_out = np.array([100, 100, 40]), np.array([True, True, False])
+    assert stalled(positions, steps, timed_out, window=30, min_displacement=0.6).tolist() == [False, True, False]
+    assert stalled(positions, steps, timed_out, window=30, min_displacement=1.0).tolist() == [True, True, False]

@@ -43,6 +43,7 @@ def summarise(rec: dict, seed: int = 0) -> dict:
               float(np.nanpercentile([s[k] for s in samples], 97.5))] for k in METRICS}
     failures = {name: int((rec["failure"] == code).sum()) for code, name in
                 ((1, "starvation"), (2, "missed"), (3, "timeout"))}
+    failures["timeout_stalled"] = int(rec["stalled"].sum())
     return point | {"tests": n, "ci95": ci, "failures": failures}
 
 
@@ -58,10 +59,14 @@ def write_table(metrics: dict, path: Path, tests: int, seed: int, runs: int, sce
     for the test scenario, which is what the paper's table measures)."""
     lines = [f"Performance comparison: {tests} tasks per controller ({scenario}), seed {seed}"
              + (f", mean over {runs} runs" if runs > 1 else ""), "",
-             "| Method | " + " | ".join(COLUMNS.values()) + " |", "|---" * (len(COLUMNS) + 1) + "|"]
+             "| Method | " + " | ".join(COLUMNS.values()) + " | Failures |", "|---" * (len(COLUMNS) + 2) + "|"]
     for name, m in metrics.items():
         cells = [f"{m[k]:.3f} [{m['ci95'][k][0]:.3f}, {m['ci95'][k][1]:.3f}]" for k in METRICS]
+        f = m["failures"]
+        cells.append(f"{f['starvation']} / {f['missed']} / {f['timeout']} ({f['timeout_stalled']})")
         lines.append(f"| {name} (ours) | " + " | ".join(cells) + " |")
         if paper and name in PAPER_TABLE_I:
-            lines.append(f"| {name} (paper) | " + " | ".join(f"{PAPER_TABLE_I[name][k]}" for k in METRICS) + " |")
+            lines.append(f"| {name} (paper) | " + " | ".join(f"{PAPER_TABLE_I[name][k]}" for k in METRICS) + " | |")
+    lines += ["", "Failures: starvation / missed / timeout after the step limit (of which stalled: the head moved "
+              "less than v0 x 30 s net in its last 30 s), over all tests."]
     path.write_text("\n".join(lines) + "\n")

@@ -5,6 +5,8 @@ from the env's seeded RNG. All tests run side by side in one batch (num_envs = t
 meets the same tasks, because a reset with the same seed draws the same goals, fields, CPG starts and
 pressure noise. A task ends at its first success, starvation or miss; one still running after
 ``budget.eval_max_steps`` control steps counts as a failure (timeout). Policies act deterministically.
+A timeout is also marked *stalled* when the head's net displacement over its last ``STALL_WINDOW_S`` stayed
+below the jam speed v0: the snake wedged in the field while its wave kept it from counting as jammed.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ CONTROLLERS = {
     "obstacle_free_ppoc_cpg": ("ppoc_cpg", "pretrain", ["c1"]),
     "vanilla_ppo": ("vanilla_ppo", "vanilla", ["vanilla_actor", "vanilla_critic"]),
 }
+STALL_WINDOW_S = 30.0
 TRACE_KEYS = ("head_position", "reward", "contact_force", "tonic_c1", "tonic_r2", "tonic_mixed", "kf", "curvature",
               "event", "option", "beta")
 
@@ -45,6 +48,7 @@ def run_tests(env_cfg: EnvConfig, policy, tests: int, max_steps: int, seed: int,
     distance = np.zeros(tests)
     trace: list[dict] = []
     td = env.reset()
+    positions = [td.get("head_position").numpy().copy()]
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(max_steps):
             td = env.step(policy(td))
@@ -52,6 +56,7 @@ def run_tests(env_cfg: EnvConfig, policy, tests: int, max_steps: int, seed: int,
             steps[active] += 1
             jam_steps[active] += nxt.get("jammed").squeeze(-1).numpy()[active]
             distance[active] += nxt.get("velocity").norm(dim=-1).numpy()[active] * dt
+            positions.append(np.where(active[:, None], nxt.get("head_position").numpy(), positions[-1]))
             reached = nxt.get("goal_reached").squeeze(-1).numpy()
             failed = nxt.get("failure").squeeze(-1).numpy()
             if traces:
@@ -64,8 +69,20 @@ def run_tests(env_cfg: EnvConfig, policy, tests: int, max_steps: int, seed: int,
                 break
             td = step_mdp(td)
     failure[active] = 3  # timeout
-    return {"success": success, "failure": failure, "duration_s": steps * dt, "jam_time_s": jam_steps * dt,
-            "distance_m": distance, "trace": trace, "dt": dt}
+    stuck = stalled(np.stack(positions), steps, failure == 3, int(round(STALL_WINDOW_S / dt)),
+                    env_cfg.jam.v0 * STALL_WINDOW_S)
+    return {"success": success, "failure": failure, "stalled": stuck, "duration_s": steps * dt,
+            "jam_time_s": jam_steps * dt, "distance_m": distance, "trace": trace, "dt": dt}
+
+
+def stalled(positions: np.ndarray, steps: np.ndarray, timed_out: np.ndarray, window: int,
+            min_displacement: float) -> np.ndarray:
+    """Timed-out tests whose head moved less than ``min_displacement`` net over their last ``window`` steps;
+    ``positions`` [steps + 1, tests, 2] holds each test's position after every step (frozen once it ended)."""
+    tests = np.arange(positions.shape[1])
+    start = positions[np.maximum(steps - window, 0), tests]
+    end = positions[np.minimum(steps, positions.shape[0] - 1), tests]
+    return timed_out & (np.linalg.norm(end - start, axis=-1) < min_displacement)
 
 
 def _value(td, key):
@@ -129,7 +146,9 @@ def mean_over_runs(per_run: dict[str, dict]) -> dict:
         keys = ("jam_ratio", "avg_linear_velocity", "success_rate", "avg_time_per_goal")
         mean = {k: float(np.nanmean([r[k] for r in rows.values()])) for k in keys}
         spread = {k: float(np.nanstd([r[k] for r in rows.values()])) for k in keys}
-        out[name] = mean | {"tests": sum(r["tests"] for r in rows.values()), "std_across_seeds": spread,
+        failures = {k: sum(r["failures"][k] for r in rows.values()) for k in next(iter(rows.values()))["failures"]}
+        out[name] = mean | {"tests": sum(r["tests"] for r in rows.values()), "failures": failures,
+                            "std_across_seeds": spread,
                             "ci95": {k: [float(np.nanmean([r["ci95"][k][i] for r in rows.values()]))
                                          for i in (0, 1)] for k in keys},
                             "seeds": rows}
