@@ -1,0 +1,4 @@
+- run_dir=results/fp_extended
+- tests=100
+- seed=0
+- env.num_threads=1

@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=1
+- run_dir=results/fp_extended/seed1
+- algo.fp.max_rounds=8
+- algo.fp.epsilon=0
+- env.num_threads=1
