@@ -64,12 +64,14 @@ def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float) 
 
 
 def git_commit() -> str:
-    """The commit of the code this process runs (read once, when training starts)."""
+    """The commit of the code this process runs (read once, when training starts); "+uncommitted" when tracked
+    files outside results/ (which other runs may be writing) differ from it."""
+    here = Path(__file__).parent
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
-                             cwd=Path(__file__).parent)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, timeout=10, cwd=Path(__file__).parent).stdout.strip()
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, cwd=here)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ":(top)",
+                                ":(top,exclude)results"], capture_output=True, text=True, timeout=10,
+                               cwd=here).stdout.strip()
         return out.stdout.strip() + ("+uncommitted" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return ""
