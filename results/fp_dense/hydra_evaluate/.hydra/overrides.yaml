@@ -1,0 +1,4 @@
+- run_dir=results/fp_dense
+- tests=100
+- seed=0
+- env.num_threads=2

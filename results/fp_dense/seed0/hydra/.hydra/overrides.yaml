@@ -1,0 +1,8 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/fp_dense/seed0
+- env.obstacles.rows=5
+- env.obstacles.cols=6
+- algo.fp.max_rounds=8
+- algo.fp.epsilon=0
+- env.num_threads=1
