@@ -21,7 +21,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from snakerl import make_env
 from snakerl.config import Config, ConfigError, EnvConfig
-from snakerl.evaluation.metrics import scenario_text, summarise, write_table
+from snakerl.evaluation.metrics import METRICS, scenario_text, summarise, write_table
 from snakerl.policies import build_controller
 from snakerl.training.stages import FINAL_FILES, load_networks
 
@@ -143,13 +143,12 @@ def mean_over_runs(per_run: dict[str, dict]) -> dict:
     out = {}
     for name in names:
         rows = {run: res[name] for run, res in per_run.items() if name in res}
-        keys = ("jam_ratio", "avg_linear_velocity", "success_rate", "avg_time_per_goal")
-        mean = {k: float(np.nanmean([r[k] for r in rows.values()])) for k in keys}
-        spread = {k: float(np.nanstd([r[k] for r in rows.values()])) for k in keys}
+        mean = {k: float(np.nanmean([r[k] for r in rows.values()])) for k in METRICS}
+        spread = {k: float(np.nanstd([r[k] for r in rows.values()])) for k in METRICS}
         failures = {k: sum(r["failures"][k] for r in rows.values()) for k in next(iter(rows.values()))["failures"]}
         out[name] = mean | {"tests": sum(r["tests"] for r in rows.values()), "failures": failures,
                             "std_across_seeds": spread,
                             "ci95": {k: [float(np.nanmean([r["ci95"][k][i] for r in rows.values()]))
-                                         for i in (0, 1)] for k in keys},
+                                         for i in (0, 1)] for k in METRICS},
                             "seeds": rows}
     return out
