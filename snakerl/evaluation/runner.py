@@ -79,10 +79,8 @@ def stalled(positions: np.ndarray, steps: np.ndarray, timed_out: np.ndarray, win
             min_displacement: float) -> np.ndarray:
     """Timed-out tests whose head moved less than ``min_displacement`` net over their last ``window`` steps;
     ``positions`` [steps + 1, tests, 2] holds each test's position after every step (frozen once it ended)."""
-    tests = np.arange(positions.shape[1])
-    start = positions[np.maximum(steps - window, 0), tests]
-    end = positions[np.minimum(steps, positions.shape[0] - 1), tests]
-    return timed_out & (np.linalg.norm(end - start, axis=-1) < min_displacement)
+    start = positions[np.maximum(steps - window, 0), np.arange(positions.shape[1])]
+    return timed_out & (np.linalg.norm(positions[-1] - start, axis=-1) < min_displacement)
 
 
 def _value(td, key):
