@@ -318,11 +318,11 @@ class PPOConfig:
 class FictitiousPlayConfig:
     """Algorithm 1: macro-iterations, stopping thresholds and phase budgets."""
 
-    max_rounds: int = 4  # N
+    max_rounds: int = 2  # N
     epsilon: float = 10.0  # |V^i - V^{i-1}| that stops the loop
     phase_epsilon: list[float] = field(default_factory=lambda: [1.0, 1.0])  # per player (R2, C1)
     phase_patience: int = 3  # iterations whose reward change must stay below the phase epsilon
-    phase_budget_frames: list[int] = field(default_factory=lambda: [150_000, 150_000])  # per player (R2, C1)
+    phase_budget_frames: list[int] = field(default_factory=lambda: [450_000, 150_000])  # per player (R2, C1)
     first_player: str = "R2"
     eval_frames: int = 40_000
     critic_warmup: bool = False  # the evaluation phase trains both players' critics (policies frozen)

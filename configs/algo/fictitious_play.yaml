@@ -16,11 +16,13 @@ ppo:
   deliberation_cost: 0.01     # PPOC: margin that makes switching options cost something
   option_entropy_coef: 0.01
 fp:
-  max_rounds: 4               # N macro-iterations
+  max_rounds: 2               # N macro-iterations: one R-phase long enough for R2 to learn its contact reaction,
+                              # then one C-phase in which C1 learns to lean on it (README, Making R2 learn)
   epsilon: 10.0               # stop when |V^i(s0) - V^{i-1}(s0)| <= epsilon (the paper's value)
   phase_epsilon: [1.0, 1.0]   # a phase ends when its episode-reward change stays below this (R2, C1) ...
   phase_patience: 3           # ... for this many consecutive iterations
-  phase_budget_frames: [150000, 150000]   # or when it has used this many env steps (R2, C1)
+  phase_budget_frames: [450000, 150000]   # or when it has used this many env steps (R2, C1); R2's 150k left
+                              # its output at u2 = 0.5 +- 0.01 whatever the contact (README, Making R2 learn)
   first_player: R2
   eval_frames: 40000          # frozen evaluation of (pi1^0, pi2^0) that gives V^0
   critic_warmup: false        # true: that evaluation also trains both critics (the paper: "to obtain a proper

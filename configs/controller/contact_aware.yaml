@@ -8,7 +8,8 @@ hidden: 128             # the paper: 4-layer networks with 128x128 hidden units,
 layers: 4
 kf_options: [0.25, 0.5, 1.0]   # one K_f per option of C1. ASSUMPTION (the paper gives no list)
 init_log_std: -2.0              # tonic noise std 0.14 (u +-0.03): the gait turns hard at |u - 0.5| = 0.1
-r2_init_log_std: null           # R2's own initial noise (a fresh R2 only; C1's comes from its checkpoint); null: the same
+r2_init_log_std: -0.7           # R2's own initial noise, std 0.5 (a fresh R2 only; C1's comes from its checkpoint);
+                                # null: init_log_std. With 0.14 R2 never left u2 = 0.5 (README, Making R2 learn)
 mixing:
   w1: 0.5               # u = w1 u1 + w2 u2 on triggered steps; w1 + w2 = 1, both > 0. ASSUMPTION
   w2: 0.5

@@ -1,0 +1,5 @@
+- run_dir=results/probes/r2_wide_long
+- out=results/probes/r2_headroom
+- tests=50
+- seed=8200
+- env.num_threads=1
