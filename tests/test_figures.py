@@ -20,7 +20,8 @@ from hydra import compose, initialize_config_dir
 
 from snakerl.config import to_object
 from snakerl.evaluation.metrics import summarise
-from snakerl.evaluation.plots import FIG8, FIG10, FIG11, make_figures, phase_spans, read_history, snapshot_dirs
+from snakerl.evaluation.plots import (FIG8, FIG10, FIG11, curve_end, make_figures, phase_spans, read_history,
+                                      snapshot_dirs)
 
 ROOT = Path(__file__).resolve().parent.parent
 RERUN = str(Path(sys.executable).with_name("rerun"))
@@ -50,6 +51,10 @@ def test_figures_table_and_recording(smoke_pipeline, tmp_path):
     assert sorted(p.name for p in written) == sorted([FIG8, FIG10, FIG11])
     for p in written:
         assert p.parent == smoke_pipeline and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+    ends = json.loads((smoke_pipeline / FIG8).with_suffix(".json").read_text())
+    assert ends["fictitious_play"]["window_env_steps"] == ends["single_player"]["window_env_steps"]
+    assert np.isclose(ends["fictitious_play_minus_single_player"]["mean"],
+                      ends["fictitious_play"]["mean"] - ends["single_player"]["mean"])
 
     # aggregate.py on a two-seed sweep: one job dir per seed with metrics.json and Hydra's config
     sweep = tmp_path / "sweep"
@@ -120,3 +125,40 @@ def test_stalled_timeouts_are_the_ones_that_went_nowhere():
     steps, timed_out = np.array([100, 100, 40]), np.array([True, True, False])
     assert stalled(positions, steps, timed_out, window=30, min_displacement=0.6).tolist() == [False, True, False]
     assert stalled(positions, steps, timed_out, window=30, min_displacement=1.0).tolist() == [True, True, False]
+
+
+def test_reflex_r2_sets_the_rule_on_its_links_only():
+    import torch
+    from tensordict import TensorDict
+
+    from experiments.r2_headroom import ANGLE, CONTACT_START, ReflexR2
+
+    obs = torch.zeros(2, 26)
+    obs[:, CONTACT_START] = torch.tensor([0.5, -0.25])
+    obs[:, ANGLE] = torch.tensor([torch.pi / 2, 0.0])
+    td = TensorDict({"observation": obs, "c1_action": torch.zeros(2, 4)}, batch_size=[2])
+    contact = ReflexR2("contact", 2.0, links=1)(td.clone()).get("r2_action")
+    assert torch.allclose(contact, torch.tensor([[-1.0, 0, 0, 0], [0.5, 0, 0, 0]]))
+    bearing = ReflexR2("bearing", -1.0, links=4)(td.clone()).get("r2_action")
+    assert torch.allclose(bearing, torch.tensor([[-1.0] * 4, [0.0] * 4]))
+
+
+def test_r2_headroom_pairs_every_reflex_with_neutral(smoke_pipeline, tmp_path):
+    from experiments.r2_headroom import REFLEXES
+
+    out = tmp_path / "headroom"
+    done = _run(sys.executable, "experiments/r2_headroom.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
+                "tests=2", "budget.eval_max_steps=10", f"hydra.run.dir={tmp_path / 'hydra'}", timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    rows = json.loads((out / "headroom.json").read_text())["rows"]
+    assert set(rows) == set(REFLEXES)
+    assert rows["neutral"]["minus_neutral"]["success_rate"] == {"mean": 0.0, "ci95": [0.0, 0.0]}
+    assert (out / "table.md").read_text().count("\n| ") == len(REFLEXES) + 1
+
+
+def test_curve_end_reads_the_last_window_of_env_steps():
+    history = [{"frames": 1000.0 * i, "episode_reward": float(i)} for i in range(1, 11)]
+    history.append({"frames": 11000.0, "episode_reward": float("nan")})  # a batch that ended no episode
+    end = curve_end(history, 10000.0, window=3000.0)
+    assert end["batches"] == 3 and np.isclose(end["mean"], 9.0) and np.isclose(end["sem"], 1 / np.sqrt(3))
+    assert end["window_env_steps"] == [7000.0, 10000.0]

@@ -19,6 +19,7 @@ size), whose first reset draws the same tasks.
 from __future__ import annotations
 
 import csv
+import json
 import math
 import re
 from dataclasses import replace
@@ -34,10 +35,11 @@ from matplotlib.patches import Circle  # noqa: E402
 
 from snakerl import make_env  # noqa: E402
 from snakerl.config import Config, EnvConfig  # noqa: E402
-from snakerl.training.checkpoint import load  # noqa: E402
+from snakerl.training.checkpoint import load, write_text_atomic  # noqa: E402
 from snakerl.training.loop import CHECKPOINT  # noqa: E402
 
 FIG8 = "fig8_fictitious_play.png"
+END_WINDOW = 100_000  # env steps over which Fig. 8's curves are read where they end
 FIG10 = "fig10_navigation_paths.png"
 FIG11 = "fig11_event_actions.png"
 OBSTACLE_AWARE = "obstacle_aware_ppoc_cpg"  # runner.CONTROLLERS key
@@ -100,9 +102,22 @@ def _curve(history: list[dict]) -> tuple[np.ndarray, np.ndarray]:
             np.array([r["episode_reward"] for r in rows], dtype=float))
 
 
+def curve_end(history: list[dict], end: float, window: float = END_WINDOW) -> dict:
+    """Mean episode reward of the batches in the env-step window (end - window, end], with its standard error:
+    where a learning curve ends, read the same way for fictitious play and the single player."""
+    x, y = _curve(history)
+    y = y[(x > end - window) & (x <= end)]
+    sem = float(y.std(ddof=1) / np.sqrt(len(y))) if len(y) > 1 else math.nan
+    return {"mean": float(y.mean()) if len(y) else math.nan, "sem": sem, "batches": int(len(y)),
+            "window_env_steps": [float(end - window), float(end)]}
+
+
 def plot_fictitious_play(run: Path, out: Path) -> Path | None:
     """Fig. 8: expected episode reward vs env steps of fictitious play, phases shaded and labelled, beside the
-    single-player baseline when the run has it. Returns ``out``, or None without a fictitious-play history."""
+    single-player baseline when the run has it. Returns ``out``, or None without a fictitious-play history.
+
+    Beside the figure, ``<out>.json`` gives where both curves end (``curve_end`` over the last ``END_WINDOW``
+    env steps of the shorter run, so both are read at the same env steps) and their difference."""
     run = Path(run)
     history = read_history(run / "fictitious_play")
     if not history:
@@ -124,6 +139,13 @@ def plot_fictitious_play(run: Path, out: Path) -> Path | None:
         ax.plot(xs, ys, color="C0", alpha=0.3 if ws > 1 else 1.0, lw=0.8)
         ax.plot(xs, _smooth(ys, ws), color="C0", lw=1.8, label="single player (C1 alone)")
     ax.set_xlim(0, max(x.max(), _curve(single)[0].max() if single else 0))
+    end = min(x.max(), _curve(single)[0].max()) if single else x.max()
+    ends = {"fictitious_play": curve_end(history, end)}
+    if single:
+        ends["single_player"] = curve_end(single, end)
+        fp, sp = ends["fictitious_play"], ends["single_player"]
+        ends["fictitious_play_minus_single_player"] = {"mean": fp["mean"] - sp["mean"],
+                                                       "sem": math.hypot(fp["sem"], sp["sem"])}
     top = ax.get_ylim()[1]
     for name, start, end in spans:
         ax.text((start + end) / 2, top, name, ha="center", va="bottom", fontsize=8)
@@ -135,6 +157,7 @@ def plot_fictitious_play(run: Path, out: Path) -> Path | None:
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=DPI)
     plt.close(fig)
+    write_text_atomic(json.dumps(ends, indent=2), out.with_suffix(".json"))
     return out
 
 
