@@ -16,7 +16,7 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-STAGES = ("pipeline", "pretrain", "vanilla", "fictitious_play", "single_player", "evaluate")
+STAGES = ("pipeline", "pretrain", "vanilla", "fictitious_play", "single_player", "single_player_damped", "evaluate")
 SCENARIOS = ("free", "train", "test")
 ACTUATIONS = ("cpg", "direct")
 PLAYERS = ("R2", "C1")

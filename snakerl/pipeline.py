@@ -9,6 +9,7 @@ from snakerl.training import stages
 
 PIPELINE = ("pretrain", "vanilla", "fictitious_play", "single_player", "evaluate")
 SCENARIO_OF = {"pretrain": "free", "vanilla": "free", "fictitious_play": "train", "single_player": "train",
+               "single_player_damped": "train",
                "evaluate": "test"}
 
 

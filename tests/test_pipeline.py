@@ -59,3 +59,33 @@ def test_sweep_runs_one_job_per_seed(tmp_path):
     for job in ("0", "1"):
         info = json.loads((tmp_path / job / "pretrain" / "run.json").read_text())
         assert info["seed"] == int(job) and info["env_steps"] == 512
+
+
+def test_damped_single_player_trains_c1_through_the_neutral_mixer(smoke_pipeline, tmp_path):
+    """stage=single_player_damped: C1 learns from the pretrained one, for fictitious play's steps, with the
+    mixer in the loop and R2 held at 0.5; its evaluation row holds R2 neutral too."""
+    import shutil
+
+    import torch
+    from hydra import compose, initialize_config_dir
+
+    from snakerl.config import to_object
+    from snakerl import make_env
+    from snakerl.evaluation.runner import controller_policy
+    from snakerl.training.checkpoint import load
+
+    run = tmp_path / "run"
+    shutil.copytree(smoke_pipeline, run, ignore=shutil.ignore_patterns("run.lock"))
+    done = train("stage=single_player_damped", f"run_dir={run}", "budget=smoke", "algo.fp.epsilon=0",
+                 f"hydra.run.dir={tmp_path / 'hydra'}")
+    assert done.returncode == 0, done.stderr[-3000:]
+    info = json.loads((run / "single_player_damped" / "run.json").read_text())
+    assert info["env_steps"] == json.loads((run / "fictitious_play" / "fictitious_play.json").read_text())["frames"]
+    learned, pretrained = load(run / "single_player_damped" / "c1.pt")["c1"], load(run / "pretrain" / "c1.pt")["c1"]
+    assert any(not torch.equal(learned[k], pretrained[k]) for k in learned)
+    with initialize_config_dir(version_base="1.3", config_dir=str(ROOT / "configs")):
+        cfg = to_object(compose(config_name="config", overrides=["env=test", "budget=smoke"]))
+    policy = controller_policy("single_player_damped", cfg, cfg.env, run)
+    td = policy(make_env(cfg.env, num_envs=3, seed=0).reset())
+    assert (td.get("tonic_r2") == 0.5).all() and torch.equal(policy.module[0].state_dict()["actor.net.0.weight"],
+                                                              learned["actor.net.0.weight"])

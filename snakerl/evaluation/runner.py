@@ -55,6 +55,7 @@ CONTROLLERS = {
     "single_player_ppoc_cpg": Case("ppoc_cpg", "single_player", ("c1",)),
     "obstacle_aware_r2_neutral": Case("contact_aware", "fictitious_play", ("c1",), r2_neutral=True),
     "obstacle_aware_c1_only": Case("ppoc_cpg", "fictitious_play", ("c1",)),
+    "single_player_damped": Case("contact_aware", "single_player_damped", ("c1",), r2_neutral=True),
 }
 PAPER_ROWS = ("obstacle_aware_ppoc_cpg", "obstacle_free_ppoc_cpg", "vanilla_ppo")
 PAIRED = {
@@ -62,6 +63,7 @@ PAIRED = {
     "aware_minus_r2_neutral": ("obstacle_aware_ppoc_cpg", "obstacle_aware_r2_neutral"),
     "aware_minus_c1_only": ("obstacle_aware_ppoc_cpg", "obstacle_aware_c1_only"),
     "aware_minus_free": ("obstacle_aware_ppoc_cpg", "obstacle_free_ppoc_cpg"),
+    "aware_minus_single_player_damped": ("obstacle_aware_ppoc_cpg", "single_player_damped"),
 }
 FAILURE_TIMEOUT = 3
 STALL_WINDOW_S = 30.0

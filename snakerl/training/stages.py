@@ -5,6 +5,8 @@
 - ``fictitious_play``: Algorithm 1 in the obstacle field, from the pretrained C1 and a random R2.
 - ``single_player``: the Fig. 8 baseline, C1 alone continuing to train in the obstacle field for as many
   steps as fictitious play used.
+- ``single_player_damped`` (not in the pipeline; an ablation): the same, through the mixer with R2 held at
+  u2 = 0.5, so that it shares the pair's damping of triggered steps.
 Each stage ends by writing its final networks (``c1.pt``, ``r2.pt``, ``vanilla.pt``) beside its checkpoint.
 """
 
@@ -18,7 +20,7 @@ import torch
 
 from snakerl import make_env
 from snakerl.config import Config, ConfigError, EnvConfig
-from snakerl.policies import Controller, build_controller
+from snakerl.policies import Controller, build_controller, hold_r2_neutral
 from snakerl.training.checkpoint import CheckpointError, load, load_into, save_atomic, write_text_atomic
 from snakerl.training.learners import make_learner
 from snakerl.training.loop import Trainer
@@ -124,16 +126,28 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
 
 def single_player(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
     """C1 alone keeps training in the obstacle field for as many steps as fictitious play took."""
-    out = run_dir / "single_player"
+    return _single_player(cfg, env_cfg, run_dir, "single_player", _controller(cfg, "ppoc_cpg", env_cfg))
+
+
+def single_player_damped(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
+    """The same single player, but trained (and evaluated) through the mixer with R2 held at u2 = 0.5: it gets
+    the mixer's damping of triggered steps and the same training steps as the pair, so the pair's gain over it
+    is what R2's learning adds."""
+    pair = _controller(cfg, "contact_aware", env_cfg)
+    controller = Controller(pair.name, hold_r2_neutral(pair), {"c1": pair["c1"]})
+    return _single_player(cfg, env_cfg, run_dir, "single_player_damped", controller)
+
+
+def _single_player(cfg: Config, env_cfg: EnvConfig, run_dir: Path, stage: str, controller: Controller) -> Path:
+    out = run_dir / stage
     fp = cfg.algo.fp
     summary = run_dir / "fictitious_play" / "fictitious_play.json"
     total = json.loads(summary.read_text())["frames"] if summary.exists() else \
         fp.eval_frames + fp.max_rounds * max(fp.phase_budget_frames)
-    controller = _controller(cfg, "ppoc_cpg", env_cfg)
     load_networks(controller, run_dir / "pretrain", ["c1"])
     env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed)
     trainer = Trainer(out, env, controller, {"C1": make_learner(controller, "C1", cfg.algo.ppo)}, cfg.budget,
-                      cfg.seed, None, "single player: C1 alone, obstacle field", collector=cfg.collector)
+                      cfg.seed, None, f"{stage.replace('_', ' ')}: C1 alone, obstacle field", collector=cfg.collector)
     trainer.phase("evaluation", None, fp.eval_frames, critics=("C1",) if fp.critic_warmup else ())
     trainer.phase("C-single", "C1", max(total - fp.eval_frames, cfg.budget.frames_per_batch))
     save_networks(controller, out)
