@@ -20,6 +20,7 @@ STAGES = ("pipeline", "pretrain", "vanilla", "fictitious_play", "single_player",
 SCENARIOS = ("free", "train", "test")
 ACTUATIONS = ("cpg", "direct")
 PLAYERS = ("R2", "C1")
+FP_STOP_RULES = ("interval", "point")
 JAM_READINGS = ("gait_mean", "contact_speed", "contact_goal_velocity")  # see snakerl.env.task
 DEVICES = ("cpu",)  # the env, the networks and the learners all run on the CPU
 RESUME = ("check", "force")
@@ -320,6 +321,7 @@ class FictitiousPlayConfig:
 
     max_rounds: int = 2  # N
     epsilon: float = 10.0  # |V^i - V^{i-1}| that stops the loop
+    stop_rule: str = "interval"  # interval: the 95% interval of V^i - V^{i-1} inside +-epsilon; point: |dV| <= epsilon
     phase_epsilon: list[float] = field(default_factory=lambda: [1.0, 1.0])  # per player (R2, C1)
     phase_patience: int = 3  # iterations whose reward change must stay below the phase epsilon
     phase_budget_frames: list[int] = field(default_factory=lambda: [450_000, 150_000])  # per player (R2, C1)
@@ -330,6 +332,7 @@ class FictitiousPlayConfig:
     def __post_init__(self) -> None:
         _integer("algo.fp.max_rounds", self.max_rounds, 1)
         _non_negative("algo.fp.epsilon", self.epsilon)
+        _check(self.stop_rule in FP_STOP_RULES, "algo.fp.stop_rule", "|".join(FP_STOP_RULES), self.stop_rule)
         _integer("algo.fp.phase_patience", self.phase_patience, 1)
         _integer("algo.fp.eval_frames", self.eval_frames, 1)
         _check(self.first_player in PLAYERS, "algo.fp.first_player", "|".join(PLAYERS), self.first_player)

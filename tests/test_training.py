@@ -450,3 +450,21 @@ def test_bad_setting_fails_with_one_line(bad_runs, override):
     assert "Traceback" not in err, err
     assert BAD[override] in err, err
     assert not (run_dir / "pretrain" / CHECKPOINT).exists()
+
+
+def test_fictitious_play_stops_only_on_a_settled_value():
+    """Algorithm 1's stop test: the point reading stops on any small change, the interval reading only when
+    the change's 95% interval lies inside +-epsilon (and never on an unknown error)."""
+    import math
+
+    from snakerl.training.loop import phase_value
+    from snakerl.training.stages import values_settled
+
+    rows = [{"episode_reward": r} for r in (50.0, 110.0, math.nan, 120.0, 130.0)]
+    value, sem = phase_value(rows)  # the last three rows, the batch that ended no episode skipped
+    assert value == 125.0 and math.isclose(sem, 5.0)  # std 7.07 of two, over sqrt(2)
+    assert values_settled((116.6, 6.0), (119.7, 6.0), 10.0, "point")
+    assert not values_settled((116.6, 6.0), (119.7, 6.0), 10.0, "interval")  # 3.1 + 16.6 > 10
+    assert values_settled((116.6, 1.0), (119.7, 1.0), 10.0, "interval")  # 3.1 + 2.8 <= 10
+    assert not values_settled((116.6, math.nan), (116.6, 1.0), 10.0, "interval")
+    assert not values_settled((100.0, 0.0), (111.0, 0.0), 10.0, "point")

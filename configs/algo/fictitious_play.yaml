@@ -18,7 +18,11 @@ ppo:
 fp:
   max_rounds: 2               # N macro-iterations: one R-phase long enough for R2 to learn its contact reaction,
                               # then one C-phase in which C1 learns to lean on it (README, Making R2 learn)
-  epsilon: 10.0               # stop when |V^i(s0) - V^{i-1}(s0)| <= epsilon (the paper's value)
+  epsilon: 10.0               # stop when |V^i(s0) - V^{i-1}(s0)| <= epsilon (the paper's value) ...
+  stop_rule: interval         # ... read as: the 95% interval of V^i - V^{i-1} (V: mean of a phase's last 3
+                              # batches, its standard error from them) lies inside +-epsilon. point: the bare
+                              # |V^i - V^{i-1}| <= epsilon, which V's noise (std 7-16 between batches) meets by
+                              # chance (seed 2 stopped after R1 on a change of 3.1)
   phase_epsilon: [1.0, 1.0]   # a phase ends when its episode-reward change stays below this (R2, C1) ...
   phase_patience: 3           # ... for this many consecutive iterations
   phase_budget_frames: [450000, 150000]   # or when it has used this many env steps (R2, C1); R2's 150k left

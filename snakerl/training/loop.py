@@ -91,6 +91,18 @@ def write_run_info(run_dir: Path, seed: int, state: "RunState") -> None:
     write_text_atomic(json.dumps(info, indent=2) + "\n", run_dir / "run.json")
 
 
+VALUE_BATCHES = 3  # a phase's value V: the mean episode reward of its last VALUE_BATCHES batches
+
+
+def phase_value(rows: list[dict]) -> tuple[float, float]:
+    """A phase's value and its standard error, from the episode rewards of its last ``VALUE_BATCHES`` rows
+    (batches in which no episode ended are skipped); the error is nan with fewer than two."""
+    rewards = np.array([r["episode_reward"] for r in rows[-VALUE_BATCHES:]], dtype=float)
+    rewards = rewards[np.isfinite(rewards)]
+    sem = float(rewards.std(ddof=1) / np.sqrt(len(rewards))) if len(rewards) > 1 else math.nan
+    return (float(rewards.mean()) if len(rewards) else math.nan), sem
+
+
 @dataclass
 class RunState:
     """Everything besides the networks that a resumed run needs."""
@@ -190,7 +202,7 @@ class Trainer:
                 bar.set_postfix(reward=f"{row['episode_reward']:.2f}", success=f"{row['success_rate']:.2f}",
                                 level=self.state.level)
                 phase_rows = [r for r in self.state.history if r["phase"] == name]
-                record["value"] = float(np.nanmean([r["episode_reward"] for r in phase_rows[-3:]]))
+                record["value"] = phase_value(phase_rows)[0]
                 if record["frames"] >= max_frames or (stop is not None and stop(phase_rows)):
                     record["done"] = True
                     record["ended_by"] = "budget" if record["frames"] >= max_frames else "stop rule"

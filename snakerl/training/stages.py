@@ -13,6 +13,7 @@ Each stage ends by writing its final networks (``c1.pt``, ``r2.pt``, ``vanilla.p
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from snakerl.config import Config, ConfigError, EnvConfig
 from snakerl.policies import Controller, build_controller, hold_r2_neutral
 from snakerl.training.checkpoint import CheckpointError, load, load_into, save_atomic, write_text_atomic
 from snakerl.training.learners import make_learner
-from snakerl.training.loop import Trainer
+from snakerl.training.loop import Trainer, phase_value
 
 FINAL_FILES = {"c1": "c1.pt", "r2_actor": "r2.pt", "r2_critic": "r2.pt", "vanilla_actor": "vanilla.pt",
                "vanilla_critic": "vanilla.pt"}
@@ -92,6 +93,17 @@ def reward_settled(epsilon: float, patience: int):
     return stop
 
 
+def values_settled(before: tuple[float, float], after: tuple[float, float], epsilon: float, rule: str) -> bool:
+    """Algorithm 1's stop test on two (value, standard error) pairs: ``point``, |V^i - V^{i-1}| <= epsilon;
+    ``interval``, the change's 95% interval (normal, independent errors) lies inside [-epsilon, epsilon], so
+    that noise alone does not end the game (an unknown error never does)."""
+    change = abs(after[0] - before[0])
+    if rule == "point":
+        return change <= epsilon
+    half_width = 1.96 * math.hypot(before[1], after[1])
+    return bool(change + half_width <= epsilon)
+
+
 def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
     """Algorithm 1: V^0 from the frozen pair, then alternate best responses until V settles or N rounds."""
     out = run_dir / "fictitious_play"
@@ -103,23 +115,27 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
     trainer = Trainer(out, env, controller, learners, cfg.budget, cfg.seed, None,
                       "fictitious play: C1 + R2, obstacle field", collector=cfg.collector)
     warmup = ("R2", "C1") if fp.critic_warmup else ()
-    values = [trainer.phase("evaluation", None, fp.eval_frames, critics=warmup)["value"]]
+    trainer.phase("evaluation", None, fp.eval_frames, critics=warmup)
+    values = [phase_value([r for r in trainer.state.history if r["phase"] == "evaluation"])]
     save_networks(controller, out / "snapshots" / "evaluation")
     player = fp.first_player
     rounds = []
+    converged = False
     for i in range(1, fp.max_rounds + 1):
-        k = 0 if player == "R2" else 1
-        record = trainer.phase(f"{player[0]}{i}", player, fp.phase_budget_frames[k],
+        k, name = (0 if player == "R2" else 1), f"{player[0]}{i}"
+        record = trainer.phase(name, player, fp.phase_budget_frames[k],
                                reward_settled(fp.phase_epsilon[k], fp.phase_patience))
-        save_networks(controller, out / "snapshots" / f"{player[0]}{i}")
-        values.append(record["value"])
-        rounds.append({"round": i, "player": player, "frames": record["frames"], "value": record["value"]})
+        save_networks(controller, out / "snapshots" / name)
+        values.append(phase_value([r for r in trainer.state.history if r["phase"] == name]))
+        rounds.append({"round": i, "player": player, "frames": record["frames"], "value": values[-1][0],
+                       "value_sem": values[-1][1]})
         player = "C1" if player == "R2" else "R2"
-        if abs(values[-1] - values[-2]) <= fp.epsilon:
+        converged = values_settled(values[-2], values[-1], fp.epsilon, fp.stop_rule)
+        if converged:
             break
     save_networks(controller, out)
-    summary = {"V": values, "rounds": rounds, "converged": len(rounds) < fp.max_rounds or
-               abs(values[-1] - values[-2]) <= fp.epsilon, "frames": trainer.state.frames}
+    summary = {"V": [v for v, _ in values], "V_sem": [e for _, e in values], "stop_rule": fp.stop_rule,
+               "rounds": rounds, "converged": converged, "frames": trainer.state.frames}
     write_text_atomic(json.dumps(summary, indent=2), out / "fictitious_play.json")
     return out
 
