@@ -21,6 +21,7 @@ SCENARIOS = ("free", "train", "test")
 ACTUATIONS = ("cpg", "direct")
 PLAYERS = ("R2", "C1")
 FP_STOP_RULES = ("interval", "point")
+FROZEN_PLAYER = ("sampling", "deterministic")
 JAM_READINGS = ("gait_mean", "contact_speed", "contact_goal_velocity")  # see snakerl.env.task
 DEVICES = ("cpu",)  # the env, the networks and the learners all run on the CPU
 RESUME = ("check", "force")
@@ -328,11 +329,14 @@ class FictitiousPlayConfig:
     first_player: str = "R2"
     eval_frames: int = 40_000
     critic_warmup: bool = False  # the evaluation phase trains both players' critics (policies frozen)
+    frozen_player: str = "sampling"  # how the player that does not learn acts in a phase (deterministic: its mean)
 
     def __post_init__(self) -> None:
         _integer("algo.fp.max_rounds", self.max_rounds, 1)
         _non_negative("algo.fp.epsilon", self.epsilon)
         _check(self.stop_rule in FP_STOP_RULES, "algo.fp.stop_rule", "|".join(FP_STOP_RULES), self.stop_rule)
+        _check(self.frozen_player in FROZEN_PLAYER, "algo.fp.frozen_player", "|".join(FROZEN_PLAYER),
+               self.frozen_player)
         _integer("algo.fp.phase_patience", self.phase_patience, 1)
         _integer("algo.fp.eval_frames", self.eval_frames, 1)
         _check(self.first_player in PLAYERS, "algo.fp.first_player", "|".join(PLAYERS), self.first_player)

@@ -31,4 +31,6 @@ fp:
   eval_frames: 40000          # frozen evaluation of (pi1^0, pi2^0) that gives V^0
   critic_warmup: false        # true: that evaluation also trains both critics (the paper: "to obtain a proper
                               # estimation of the approximated value function ... in the new environment")
+  frozen_player: sampling     # how the player that does not learn acts in a phase: sampling (its stochastic
+                              # policy, smooth fictitious play) or deterministic (its mean, as at test time)
 curriculum_success: 0.8       # rolling success rate that moves to the next (smaller) accepting radius

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torch import nn
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from snakerl.config import ControllerConfig, EnvConfig
 from snakerl.policies.c1 import C1ArrivalValue, OptionCriticC1
@@ -50,6 +51,29 @@ def build_controller(cfg: ControllerConfig, env_cfg: EnvConfig) -> Controller:
     return Controller(cfg.name, policy, networks)
 
 
+class ActsDeterministically(TensorDictModuleBase):
+    """A player that plays its deterministic action (mean tonic input; C1: its most likely option, switching
+    when beta > 0.5) whatever exploration the collector asks for: the frozen player of a fictitious-play
+    phase with ``algo.fp.frozen_player=deterministic``."""
+
+    def __init__(self, module: TensorDictModuleBase):
+        super().__init__()
+        self.module = module
+        self.in_keys, self.out_keys = module.in_keys, module.out_keys
+
+    def forward(self, td):
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            return self.module(td)
+
+
+def frozen_deterministic(controller: Controller, learner: str | None) -> TensorDictSequential:
+    """The contact-aware policy in which every player but ``learner`` ("C1", "R2" or None) acts
+    deterministically."""
+    c1, r2, mixer = controller.policy.module
+    return TensorDictSequential(c1 if learner == "C1" else ActsDeterministically(c1),
+                                r2 if learner == "R2" else ActsDeterministically(r2), mixer)
+
+
 def hold_r2_neutral(controller: Controller) -> TensorDictSequential:
     """The contact-aware policy with R2 replaced by :class:`NeutralR2` (the same C1 and mixer)."""
     if controller.name != "contact_aware":
@@ -58,5 +82,5 @@ def hold_r2_neutral(controller: Controller) -> TensorDictSequential:
     return TensorDictSequential(c1, NeutralR2(), mixer)
 
 
-__all__ = ["Controller", "build_controller", "hold_r2_neutral", "NeutralR2", "C1ArrivalValue", "OptionCriticC1",
+__all__ = ["ActsDeterministically", "Controller", "build_controller", "frozen_deterministic", "hold_r2_neutral", "NeutralR2", "C1ArrivalValue", "OptionCriticC1",
            "TonicMixer"]

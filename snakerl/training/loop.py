@@ -170,12 +170,17 @@ class Trainer:
         write_run_info(self.run_dir, self.seed, self.state)
 
     # ------------------------------------------------------------------ phases
+    def phase_rows(self, name: str) -> list[dict]:
+        """The history rows (one per batch) of phase ``name``."""
+        return [r for r in self.state.history if r["phase"] == name]
+
     def phase(self, name: str, learner: str | None, max_frames: int,
-              stop: Callable[[list[dict]], bool] | None = None, critics: tuple[str, ...] = ()) -> dict:
+              stop: Callable[[list[dict]], bool] | None = None, critics: tuple[str, ...] = (),
+              policy=None) -> dict:
         """Run (or finish, after a resume) phase ``name``; returns its record {"frames", "done", "value"}.
 
         ``learner`` names the player that learns; the learners in ``critics`` train their critics only (their
-        policies stay frozen)."""
+        policies stay frozen). ``policy`` is what the collector runs (default: the controller's policy)."""
         record = self.state.phases.setdefault(name, {"frames": 0, "done": False, "value": math.nan})
         if record["done"] and record.get("ended_by") == "budget" and record["frames"] < max_frames:
             record["done"] = False  # its budget was extended on purpose (resume=force): the phase goes on
@@ -194,14 +199,15 @@ class Trainer:
             self.env.set_seed(segment_seed)
             self.env.set_level(self.state.level)
             self._clock = time.monotonic()
-            collector = make_collector(self.collector, self.env, self.controller.policy, fpb, iters * fpb, segment_seed)
+            collector = make_collector(self.collector, self.env, policy or self.controller.policy, fpb, iters * fpb,
+                                       segment_seed)
             for batch in collector:
                 row = self._iteration(name, batch, active, critic_learners)
                 record["frames"] += batch.numel()
                 bar.update(batch.numel())
                 bar.set_postfix(reward=f"{row['episode_reward']:.2f}", success=f"{row['success_rate']:.2f}",
                                 level=self.state.level)
-                phase_rows = [r for r in self.state.history if r["phase"] == name]
+                phase_rows = self.phase_rows(name)
                 record["value"] = phase_value(phase_rows)[0]
                 if record["frames"] >= max_frames or (stop is not None and stop(phase_rows)):
                     record["done"] = True

@@ -21,7 +21,7 @@ import torch
 
 from snakerl import make_env
 from snakerl.config import Config, ConfigError, EnvConfig
-from snakerl.policies import Controller, build_controller, hold_r2_neutral
+from snakerl.policies import Controller, build_controller, frozen_deterministic, hold_r2_neutral
 from snakerl.training.checkpoint import CheckpointError, load, load_into, save_atomic, write_text_atomic
 from snakerl.training.learners import make_learner
 from snakerl.training.loop import Trainer, phase_value
@@ -116,17 +116,18 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
                       "fictitious play: C1 + R2, obstacle field", collector=cfg.collector)
     warmup = ("R2", "C1") if fp.critic_warmup else ()
     trainer.phase("evaluation", None, fp.eval_frames, critics=warmup)
-    values = [phase_value([r for r in trainer.state.history if r["phase"] == "evaluation"])]
+    values = [phase_value(trainer.phase_rows("evaluation"))]
     save_networks(controller, out / "snapshots" / "evaluation")
     player = fp.first_player
     rounds = []
     converged = False
     for i in range(1, fp.max_rounds + 1):
         k, name = (0 if player == "R2" else 1), f"{player[0]}{i}"
+        acting = frozen_deterministic(controller, player) if fp.frozen_player == "deterministic" else None
         record = trainer.phase(name, player, fp.phase_budget_frames[k],
-                               reward_settled(fp.phase_epsilon[k], fp.phase_patience))
+                               reward_settled(fp.phase_epsilon[k], fp.phase_patience), policy=acting)
         save_networks(controller, out / "snapshots" / name)
-        values.append(phase_value([r for r in trainer.state.history if r["phase"] == name]))
+        values.append(phase_value(trainer.phase_rows(name)))
         rounds.append({"round": i, "player": player, "frames": record["frames"], "value": values[-1][0],
                        "value_sem": values[-1][1]})
         player = "C1" if player == "R2" else "R2"
