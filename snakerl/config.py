@@ -329,7 +329,7 @@ class FictitiousPlayConfig:
     first_player: str = "R2"
     eval_frames: int = 40_000
     critic_warmup: bool = False  # the evaluation phase trains both players' critics (policies frozen)
-    frozen_player: str = "sampling"  # how the player that does not learn acts in a phase (deterministic: its mean)
+    frozen_player: str = "deterministic"  # how a player that does not learn in a phase acts (sampling: stochastic)
 
     def __post_init__(self) -> None:
         _integer("algo.fp.max_rounds", self.max_rounds, 1)

@@ -31,6 +31,7 @@ fp:
   eval_frames: 40000          # frozen evaluation of (pi1^0, pi2^0) that gives V^0
   critic_warmup: false        # true: that evaluation also trains both critics (the paper: "to obtain a proper
                               # estimation of the approximated value function ... in the new environment")
-  frozen_player: sampling     # how the player that does not learn acts in a phase: sampling (its stochastic
-                              # policy, smooth fictitious play) or deterministic (its mean, as at test time)
+  frozen_player: deterministic  # how a player that does not learn in a phase acts (both in the V^0 phase):
+                              # deterministic (its mean, as at test time) or sampling (its stochastic policy).
+                              # Sampling R2's wide noise in the C-phase slowed the pair by a third (README)
 curriculum_success: 0.8       # rolling success rate that moves to the next (smaller) accepting radius

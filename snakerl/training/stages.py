@@ -115,7 +115,9 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
     trainer = Trainer(out, env, controller, learners, cfg.budget, cfg.seed, None,
                       "fictitious play: C1 + R2, obstacle field", collector=cfg.collector)
     warmup = ("R2", "C1") if fp.critic_warmup else ()
-    trainer.phase("evaluation", None, fp.eval_frames, critics=warmup)
+    deterministic = fp.frozen_player == "deterministic"
+    trainer.phase("evaluation", None, fp.eval_frames, critics=warmup,
+                  policy=frozen_deterministic(controller, None) if deterministic else None)
     values = [phase_value(trainer.phase_rows("evaluation"))]
     save_networks(controller, out / "snapshots" / "evaluation")
     player = fp.first_player
@@ -123,9 +125,9 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
     converged = False
     for i in range(1, fp.max_rounds + 1):
         k, name = (0 if player == "R2" else 1), f"{player[0]}{i}"
-        acting = frozen_deterministic(controller, player) if fp.frozen_player == "deterministic" else None
         record = trainer.phase(name, player, fp.phase_budget_frames[k],
-                               reward_settled(fp.phase_epsilon[k], fp.phase_patience), policy=acting)
+                               reward_settled(fp.phase_epsilon[k], fp.phase_patience),
+                               policy=frozen_deterministic(controller, player) if deterministic else None)
         save_networks(controller, out / "snapshots" / name)
         values.append(phase_value(trainer.phase_rows(name)))
         rounds.append({"round": i, "player": player, "frames": record["frames"], "value": values[-1][0],
