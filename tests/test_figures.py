@@ -162,3 +162,20 @@ def test_curve_end_reads_the_last_window_of_env_steps():
     end = curve_end(history, 10000.0, window=3000.0)
     assert end["batches"] == 3 and np.isclose(end["mean"], 9.0) and np.isclose(end["sem"], 1 / np.sqrt(3))
     assert end["window_env_steps"] == [7000.0, 10000.0]
+
+
+def test_compare_runs_prints_one_row_per_run(tmp_path):
+    diff = {"success_rate": 0.1, "ci95": {"success_rate": [0.05, 0.15]}}
+    for name, success in (("a", 0.8), ("b", 0.9)):
+        (tmp_path / name).mkdir()
+        metrics = {"controllers": {"obstacle_aware_ppoc_cpg": {"success_rate": success, "avg_linear_velocity": 0.15,
+                                                               "avg_time_per_goal": 20.0, "tests": 10}},
+                   "paired": {"aware_minus_r2_neutral": diff},
+                   "r2_response": {"head_u2": {"f1_neg": 0.6, "f1_pos": 0.45, "no_contact": 0.5}}}
+        (tmp_path / name / "metrics.json").write_text(json.dumps(metrics))
+    done = _run(sys.executable, "experiments/compare_runs.py", str(tmp_path / "a"), str(tmp_path / "b"))
+    assert done.returncode == 0, done.stderr
+    rows = [line for line in done.stdout.splitlines() if line.startswith("| `")]
+    assert len(rows) == 2 and "| 0.900 |" in rows[1]
+    assert "+0.100 [+0.050, +0.150] | - | - | 0.600 / 0.450 (+0.150) | 10 |" in rows[0]
+    assert _run(sys.executable, "experiments/compare_runs.py", str(tmp_path / "none")).returncode == 2

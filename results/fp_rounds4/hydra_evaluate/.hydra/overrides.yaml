@@ -1,0 +1,4 @@
+- run_dir=results/fp_rounds4
+- tests=100
+- seed=0
+- env.num_threads=2

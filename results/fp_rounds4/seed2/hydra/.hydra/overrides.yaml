@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=2
+- run_dir=results/fp_rounds4/seed2
+- algo.fp.max_rounds=4
+- env.num_threads=1
+- resume=force

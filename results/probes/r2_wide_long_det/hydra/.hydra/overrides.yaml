@@ -1,0 +1,10 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/r2_wide_long_det
+- algo.fp.max_rounds=2
+- algo.fp.stop_rule=point
+- algo.fp.frozen_player=deterministic
+- controller.r2_init_log_std=-0.7
+- algo.fp.phase_budget_frames=[450000,150000]
+- env.num_threads=1
+- resume=force

@@ -1,0 +1,4 @@
+- run_dir=results/probes/r2_wide_long_det
+- tests=50
+- seed=8200
+- env.num_threads=1
