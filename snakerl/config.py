@@ -21,7 +21,7 @@ SCENARIOS = ("free", "train", "test")
 ACTUATIONS = ("cpg", "direct")
 PLAYERS = ("R2", "C1")
 FP_STOP_RULES = ("interval", "point")
-FROZEN_PLAYER = ("sampling", "deterministic")
+FROZEN_ACTING = ("sampling", "deterministic")
 JAM_READINGS = ("gait_mean", "contact_speed", "contact_goal_velocity")  # see snakerl.env.task
 DEVICES = ("cpu",)  # the env, the networks and the learners all run on the CPU
 RESUME = ("check", "force")
@@ -329,14 +329,14 @@ class FictitiousPlayConfig:
     first_player: str = "R2"
     eval_frames: int = 40_000
     critic_warmup: bool = False  # the evaluation phase trains both players' critics (policies frozen)
-    frozen_player: str = "deterministic"  # how a player that does not learn in a phase acts (sampling: stochastic)
+    frozen_player: list[str] = field(default_factory=lambda: ["deterministic", "sampling"])  # (R2, C1) when frozen
 
     def __post_init__(self) -> None:
         _integer("algo.fp.max_rounds", self.max_rounds, 1)
         _non_negative("algo.fp.epsilon", self.epsilon)
         _check(self.stop_rule in FP_STOP_RULES, "algo.fp.stop_rule", "|".join(FP_STOP_RULES), self.stop_rule)
-        _check(self.frozen_player in FROZEN_PLAYER, "algo.fp.frozen_player", "|".join(FROZEN_PLAYER),
-               self.frozen_player)
+        _check(len(self.frozen_player) == 2 and all(a in FROZEN_ACTING for a in self.frozen_player),
+               "algo.fp.frozen_player", f"a list of 2 of {'|'.join(FROZEN_ACTING)} (R2, C1)", list(self.frozen_player))
         _integer("algo.fp.phase_patience", self.phase_patience, 1)
         _integer("algo.fp.eval_frames", self.eval_frames, 1)
         _check(self.first_player in PLAYERS, "algo.fp.first_player", "|".join(PLAYERS), self.first_player)

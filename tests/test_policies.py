@@ -237,22 +237,25 @@ def test_contact_aware_policy_keeps_players_apart(env_config):
 
 
 def test_frozen_player_acts_deterministically_while_the_learner_samples(env_config):
-    """algo.fp.frozen_player=deterministic: under the collector's random exploration the frozen player plays
-    its mean (R2: a2 = loc) and the learning player still samples."""
-    from snakerl.policies import frozen_deterministic
+    """algo.fp.frozen_player: under the collector's random exploration a frozen player named deterministic
+    plays its mean (R2: a2 = loc), the learning player and a frozen player left sampling still sample."""
+    from snakerl.policies import acting_policy
 
     ctl = build_controller(ControllerConfig(name="contact_aware", hidden=8, layers=2), env_config("train"))
     td = TensorDict({"observation": observation([-1, 0, 1, 2, 0, -1, 1]),
                      "event": torch.ones(B, 1, dtype=torch.bool)}, batch_size=[B])
     with set_exploration_type(ExplorationType.RANDOM):
-        c1_learns = frozen_deterministic(ctl, "C1")
+        c1_learns = acting_policy(ctl, "C1", frozenset({"C1", "R2"}))
         first, second = c1_learns(td.clone()), c1_learns(td.clone())
         assert torch.equal(first["r2_action"], first["r2_loc"]) and torch.equal(first["r2_action"], second["r2_action"])
         assert not torch.equal(first["c1_action"], second["c1_action"])
-        r2_learns = frozen_deterministic(ctl, "R2")
+        r2_learns = acting_policy(ctl, "R2", frozenset({"C1", "R2"}))
         first, second = r2_learns(td.clone()), r2_learns(td.clone())
         assert torch.equal(first["c1_action"], second["c1_action"])
         assert not torch.equal(first["r2_action"], second["r2_action"])
+        c1_samples = acting_policy(ctl, "R2", frozenset({"R2"}))  # C1 frozen but sampling
+        first, second = c1_samples(td.clone()), c1_samples(td.clone())
+        assert not torch.equal(first["c1_action"], second["c1_action"])
 
 
 def test_ppoc_cpg_policy_has_no_r2(env_config):

@@ -53,8 +53,8 @@ def build_controller(cfg: ControllerConfig, env_cfg: EnvConfig) -> Controller:
 
 class ActsDeterministically(TensorDictModuleBase):
     """A player that plays its deterministic action (mean tonic input; C1: its most likely option, switching
-    when beta > 0.5) whatever exploration the collector asks for: the frozen player of a fictitious-play
-    phase with ``algo.fp.frozen_player=deterministic``."""
+    when beta > 0.5) whatever exploration the collector asks for: a frozen player of a fictitious-play
+    phase that ``algo.fp.frozen_player`` makes deterministic."""
 
     def __init__(self, module: TensorDictModuleBase):
         super().__init__()
@@ -66,12 +66,15 @@ class ActsDeterministically(TensorDictModuleBase):
             return self.module(td)
 
 
-def frozen_deterministic(controller: Controller, learner: str | None) -> TensorDictSequential:
-    """The contact-aware policy in which every player but ``learner`` ("C1", "R2" or None) acts
-    deterministically."""
+def acting_policy(controller: Controller, learner: str | None, deterministic: frozenset[str]) -> TensorDictSequential:
+    """The contact-aware policy of a fictitious-play phase in which ``learner`` ("C1", "R2" or None) learns:
+    each other player named in ``deterministic`` acts deterministically, the rest sample."""
     c1, r2, mixer = controller.policy.module
-    return TensorDictSequential(c1 if learner == "C1" else ActsDeterministically(c1),
-                                r2 if learner == "R2" else ActsDeterministically(r2), mixer)
+
+    def acting(player: str, module):
+        return ActsDeterministically(module) if player != learner and player in deterministic else module
+
+    return TensorDictSequential(acting("C1", c1), acting("R2", r2), mixer)
 
 
 def hold_r2_neutral(controller: Controller) -> TensorDictSequential:
@@ -82,5 +85,5 @@ def hold_r2_neutral(controller: Controller) -> TensorDictSequential:
     return TensorDictSequential(c1, NeutralR2(), mixer)
 
 
-__all__ = ["ActsDeterministically", "Controller", "build_controller", "frozen_deterministic", "hold_r2_neutral", "NeutralR2", "C1ArrivalValue", "OptionCriticC1",
-           "TonicMixer"]
+__all__ = ["ActsDeterministically", "Controller", "acting_policy", "build_controller", "hold_r2_neutral", "NeutralR2",
+           "C1ArrivalValue", "OptionCriticC1", "TonicMixer"]

@@ -20,8 +20,8 @@ from pathlib import Path
 import torch
 
 from snakerl import make_env
-from snakerl.config import Config, ConfigError, EnvConfig
-from snakerl.policies import Controller, build_controller, frozen_deterministic, hold_r2_neutral
+from snakerl.config import PLAYERS, Config, ConfigError, EnvConfig
+from snakerl.policies import Controller, acting_policy, build_controller, hold_r2_neutral
 from snakerl.training.checkpoint import CheckpointError, load, load_into, save_atomic, write_text_atomic
 from snakerl.training.learners import make_learner
 from snakerl.training.loop import Trainer, phase_value
@@ -115,9 +115,9 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
     trainer = Trainer(out, env, controller, learners, cfg.budget, cfg.seed, None,
                       "fictitious play: C1 + R2, obstacle field", collector=cfg.collector)
     warmup = ("R2", "C1") if fp.critic_warmup else ()
-    deterministic = fp.frozen_player == "deterministic"
+    deterministic = frozenset(p for p, acts in zip(PLAYERS, fp.frozen_player) if acts == "deterministic")
     trainer.phase("evaluation", None, fp.eval_frames, critics=warmup,
-                  policy=frozen_deterministic(controller, None) if deterministic else None)
+                  policy=acting_policy(controller, None, deterministic))
     values = [phase_value(trainer.phase_rows("evaluation"))]
     save_networks(controller, out / "snapshots" / "evaluation")
     player = fp.first_player
@@ -127,7 +127,7 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
         k, name = (0 if player == "R2" else 1), f"{player[0]}{i}"
         record = trainer.phase(name, player, fp.phase_budget_frames[k],
                                reward_settled(fp.phase_epsilon[k], fp.phase_patience),
-                               policy=frozen_deterministic(controller, player) if deterministic else None)
+                               policy=acting_policy(controller, player, deterministic))
         save_networks(controller, out / "snapshots" / name)
         values.append(phase_value(trainer.phase_rows(name)))
         rounds.append({"round": i, "player": player, "frames": record["frames"], "value": values[-1][0],
