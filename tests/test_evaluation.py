@@ -14,7 +14,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from snakerl.config import to_object
 from snakerl.evaluation.metrics import paired_difference, pool_tests, r2_response
-from snakerl.evaluation.runner import evaluate_run
+from snakerl.evaluation.runner import CONTROLLERS, evaluate_run
 from snakerl.policies import build_controller, hold_r2_neutral
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -98,6 +98,6 @@ def test_metrics_json_is_identical_whatever_the_thread_count(tmp_path):
             cfg = to_object(compose(config_name="config", overrides=[
                 "env=test", f"env.num_threads={threads}", "tests=3", "budget.eval_max_steps=40", f"out={out}"]))
         metrics = evaluate_run(cfg, cfg.env, SEED0)
-        assert len(metrics["controllers"]) == 6
+        assert set(metrics["controllers"]) == set(CONTROLLERS)  # seed 0 has every stage
         outputs.append((out / "metrics.json").read_bytes())
     assert outputs[0] == outputs[1]
