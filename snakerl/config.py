@@ -329,7 +329,7 @@ class FictitiousPlayConfig:
     first_player: str = "R2"
     eval_frames: int = 40_000
     critic_warmup: bool = False  # the evaluation phase trains both players' critics (policies frozen)
-    frozen_player: list[str] = field(default_factory=lambda: ["deterministic", "sampling"])  # (R2, C1) when frozen
+    frozen_player: list[str] = field(default_factory=lambda: ["sampling", "sampling"])  # (R2, C1) when frozen
 
     def __post_init__(self) -> None:
         _integer("algo.fp.max_rounds", self.max_rounds, 1)

@@ -31,9 +31,8 @@ fp:
   eval_frames: 40000          # frozen evaluation of (pi1^0, pi2^0) that gives V^0
   critic_warmup: false        # true: that evaluation also trains both critics (the paper: "to obtain a proper
                               # estimation of the approximated value function ... in the new environment")
-  frozen_player: [deterministic, sampling]  # how R2 and C1 act while frozen (C1 learning / R2 learning /
-                              # both in the V^0 phase): deterministic (the mean, as at test time) or sampling
-                              # (the stochastic policy). Sampling R2's wide noise in the C-phase slowed the pair
-                              # by a third; a deterministic C1 in the R-phase taught R2 a bias that cost success
-                              # (README, Making R2 learn)
+  frozen_player: [sampling, sampling]  # how R2 and C1 act while frozen (C1 learning / R2 learning / both in
+                              # the V^0 phase): sampling (the stochastic policy: smooth fictitious play) or
+                              # deterministic (the mean, as at test time). A deterministic frozen R2 won on one
+                              # probe seed and lost on three (README, Making R2 learn)
 curriculum_success: 0.8       # rolling success rate that moves to the next (smaller) accepting radius
