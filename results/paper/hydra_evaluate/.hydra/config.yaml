@@ -87,6 +87,7 @@ controller:
   - 0.5
   - 1.0
   init_log_std: -2.0
+  r2_init_log_std: -0.7
   mixing:
     w1: 0.5
     w2: 0.5
@@ -104,17 +105,22 @@ algo:
     deliberation_cost: 0.01
     option_entropy_coef: 0.01
   fp:
-    max_rounds: 4
+    max_rounds: 2
     epsilon: 10.0
+    stop_rule: interval
     phase_epsilon:
     - 1.0
     - 1.0
     phase_patience: 3
     phase_budget_frames:
-    - 150000
+    - 450000
     - 150000
     first_player: R2
     eval_frames: 40000
+    critic_warmup: false
+    frozen_player:
+    - sampling
+    - sampling
   curriculum_success: 0.8
 budget:
   num_envs: 32
@@ -124,6 +130,14 @@ budget:
   checkpoint_every: 10
   eval_tests: 100
   eval_max_steps: 1200
+collector:
+  name: local
+  workers: 2
+  cpus_per_worker: 1
+  address: null
+  num_cpus: null
+  object_store_mb: 200
 tests: 100
 out: null
 steps: null
+resume: check

@@ -11,6 +11,7 @@ env:
   num_threads: 1
   contact_scale: 1.0
   obstacle_sensing_range: 1.0
+  failures_end_tasks: true
   robot:
     n_links: 4
     segments_per_link: 2
@@ -25,6 +26,9 @@ env:
     armature: 0.0005
     wheel_radius: 0.012
     wheel_friction: 1.0
+    shell_friction: 0.3
+    skin_friction: 1.0
+    wheels_touch_obstacles: false
     wheel_damping: 0.0001
     pneumatics:
       lag: 0.08
@@ -73,6 +77,7 @@ env:
     jam_time: 0.3
     starvation_time: 0.9
     missing_steps: 60
+    reading: gait_mean
 controller:
   name: contact_aware
   hidden: 128
@@ -82,6 +87,7 @@ controller:
   - 0.5
   - 1.0
   init_log_std: -2.0
+  r2_init_log_std: -0.7
   mixing:
     w1: 0.5
     w2: 0.5
@@ -99,17 +105,19 @@ algo:
     deliberation_cost: 0.01
     option_entropy_coef: 0.01
   fp:
-    max_rounds: 4
+    max_rounds: 2
     epsilon: 10.0
+    stop_rule: interval
     phase_epsilon:
     - 1.0
     - 1.0
     phase_patience: 3
     phase_budget_frames:
-    - 150000
+    - 450000
     - 150000
     first_player: R2
     eval_frames: 40000
+    critic_warmup: false
   curriculum_success: 0.8
 budget:
   num_envs: 32
@@ -119,6 +127,14 @@ budget:
   checkpoint_every: 10
   eval_tests: 100
   eval_max_steps: 1200
+collector:
+  name: local
+  workers: 2
+  cpus_per_worker: 1
+  address: null
+  num_cpus: null
+  object_store_mb: 200
 tests: null
 out: null
 steps: null
+resume: force

@@ -9,7 +9,8 @@ hydra:
   sweeper:
     _target_: hydra._internal.core_plugins.basic_sweeper.BasicSweeper
     max_batch_size: null
-    params: null
+    params:
+      env.num_threads: ${oc.select:hydra.launcher.cpus_per_task,${env.num_threads}}
   help:
     app_name: ${hydra.job.name}
     header: '${hydra.help.app_name} is powered by Hydra.
@@ -117,10 +118,11 @@ hydra:
     - seed=0
     - run_dir=results/paper/seed0
     - env.num_threads=1
+    - resume=force
   job:
     name: train
     chdir: false
-    override_dirname: env.num_threads=1,run_dir=results/paper/seed0,seed=0,stage=fictitious_play
+    override_dirname: env.num_threads=1,resume=force,run_dir=results/paper/seed0,seed=0,stage=fictitious_play
     id: ???
     num: ???
     config_name: config
@@ -147,6 +149,7 @@ hydra:
       provider: schema
     output_dir: /work/main/results/paper/seed0/hydra_fp
     choices:
+      collector: local
       budget: paper
       algo: fictitious_play
       controller: contact_aware

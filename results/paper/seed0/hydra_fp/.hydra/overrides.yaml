@@ -2,3 +2,4 @@
 - seed=0
 - run_dir=results/paper/seed0
 - env.num_threads=1
+- resume=force

@@ -9,7 +9,8 @@ hydra:
   sweeper:
     _target_: hydra._internal.core_plugins.basic_sweeper.BasicSweeper
     max_batch_size: null
-    params: null
+    params:
+      env.num_threads: ${oc.select:hydra.launcher.cpus_per_task,${env.num_threads}}
   help:
     app_name: ${hydra.job.name}
     header: '${hydra.help.app_name} is powered by Hydra.
@@ -147,6 +148,7 @@ hydra:
       provider: schema
     output_dir: /work/main/results/paper/seed0/hydra_sp
     choices:
+      collector: local
       budget: paper
       algo: fictitious_play
       controller: contact_aware
