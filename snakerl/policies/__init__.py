@@ -69,6 +69,8 @@ class ActsDeterministically(TensorDictModuleBase):
 def acting_policy(controller: Controller, learner: str | None, deterministic: frozenset[str]) -> TensorDictSequential:
     """The contact-aware policy of a fictitious-play phase in which ``learner`` ("C1", "R2" or None) learns:
     each other player named in ``deterministic`` acts deterministically, the rest sample."""
+    if not deterministic - {learner}:
+        return controller.policy
     c1, r2, mixer = controller.policy.module
 
     def acting(player: str, module):

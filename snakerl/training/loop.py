@@ -199,7 +199,8 @@ class Trainer:
             self.env.set_seed(segment_seed)
             self.env.set_level(self.state.level)
             self._clock = time.monotonic()
-            collector = make_collector(self.collector, self.env, policy or self.controller.policy, fpb, iters * fpb,
+            collector = make_collector(self.collector, self.env,
+                                       self.controller.policy if policy is None else policy, fpb, iters * fpb,
                                        segment_seed)
             for batch in collector:
                 row = self._iteration(name, batch, active, critic_learners)
