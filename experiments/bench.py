@@ -1,9 +1,10 @@
 """Throughput of SnakeEnv against raw MuJoCo stepping, of training against collecting, of evaluation against
 stepping; prints one JSON object as its last line.
 
-The full env step (CPG, pneumatics, physics, sensors, task rules, reward, TensorDict plumbing with step_mdp) runs
-the train scenario with a balanced open-loop CPG action while the torques it hands to ``BatchPhysics.step`` are
-recorded with their start states and obstacles; the same torques are then replayed through a fresh
+The full env step (CPG, pneumatics, physics, sensors, task rules, reward, TensorDict plumbing with the env's own
+``step_mdp``, the precomputed one collectors use through ``step_and_maybe_reset``) runs the train scenario
+with a balanced open-loop CPG action while the torques it hands to ``BatchPhysics.step`` are recorded with
+their start states and obstacles; the same torques are then replayed through a fresh
 ``BatchPhysics.step`` from those states, so ``ratio_env_to_raw`` is the share of the time the env spends
 stepping physics. The headline figures pair each env step with the replay of its own physics call right after
 it and take the median over the pairs, so that other processes' load (the machine is shared) hits both sides of a
@@ -42,7 +43,6 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 import numpy as np
 import torch
 from hydra import compose, initialize_config_dir
-from torchrl.envs.utils import step_mdp
 
 import snakerl.config  # noqa: F401  registers the schemas
 from snakerl import make_env
@@ -80,7 +80,7 @@ def time_env(env, steps: int, cpu: list | None = None) -> tuple[float, list[tupl
     start, start_cpu = time.perf_counter(), time.process_time()
     for _ in range(steps):
         td["action"] = action
-        td = step_mdp(env.step(td))
+        td = env.step_mdp(env.step(td))
     elapsed = time.perf_counter() - start
     if cpu is not None:
         cpu.append(time.process_time() - start_cpu)
@@ -119,7 +119,7 @@ def time_paired(env, physics: BatchPhysics, steps: int) -> tuple[np.ndarray, np.
     for i in range(steps):
         td["action"] = action
         start = time.perf_counter()
-        td = step_mdp(env.step(td))
+        td = env.step_mdp(env.step(td))
         env_t[i] = time.perf_counter() - start
         raw_t[i] = time_raw(physics, calls[-1:])
     del env.physics.step

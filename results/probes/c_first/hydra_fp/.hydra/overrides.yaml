@@ -1,0 +1,7 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/c_first
+- algo.fp.first_player=C1
+- algo.fp.phase_budget_frames=[150000,450000]
+- env.num_threads=1
+- resume=force

@@ -1,0 +1,4 @@
+- run_dir=results/probes/c_r_c
+- tests=50
+- seed=8200
+- env.num_threads=1

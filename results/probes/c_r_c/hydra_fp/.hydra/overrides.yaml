@@ -1,0 +1,8 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/c_r_c
+- algo.fp.first_player=C1
+- algo.fp.max_rounds=3
+- algo.fp.phase_budget_frames=[200000,200000]
+- env.num_threads=1
+- resume=force
