@@ -325,7 +325,7 @@ class FictitiousPlayConfig:
     stop_rule: str = "interval"  # interval: the 95% interval of V^i - V^{i-1} inside +-epsilon; point: |dV| <= epsilon
     phase_epsilon: list[float] = field(default_factory=lambda: [1.0, 1.0])  # per player (R2, C1)
     phase_patience: int = 3  # iterations whose reward change must stay below the phase epsilon
-    phase_budget_frames: list[int] = field(default_factory=lambda: [450_000, 150_000])  # per player (R2, C1)
+    phase_budget_frames: list[int] = field(default_factory=lambda: [450_000, 450_000])  # per player (R2, C1)
     first_player: str = "R2"
     eval_frames: int = 40_000
     critic_warmup: bool = False  # the evaluation phase trains both players' critics (policies frozen)

@@ -25,8 +25,9 @@ fp:
                               # chance (seed 2 stopped after R1 on a change of 3.1)
   phase_epsilon: [1.0, 1.0]   # a phase ends when its episode-reward change stays below this (R2, C1) ...
   phase_patience: 3           # ... for this many consecutive iterations
-  phase_budget_frames: [450000, 150000]   # or when it has used this many env steps (R2, C1); R2's 150k left
-                              # its output at u2 = 0.5 +- 0.01 whatever the contact (README, Making R2 learn)
+  phase_budget_frames: [450000, 450000]   # or when it has used this many env steps (R2, C1); R2's 150k left
+                              # its output at u2 = 0.5 +- 0.01 whatever the contact; a C-phase of 450k instead
+                              # of 150k won on the probe tasks (README, Making R2 learn)
   first_player: R2
   eval_frames: 40000          # frozen evaluation of (pi1^0, pi2^0) that gives V^0
   critic_warmup: false        # true: that evaluation also trains both critics (the paper: "to obtain a proper
