@@ -1,10 +1,13 @@
 """One row per evaluated run directory: the obstacle-aware row, its paired differences and R2's contact split.
 
     python experiments/compare_runs.py results/fp_sampling results/fp_rounds4 results/paper
+    python experiments/compare_runs.py --training results/paper
 
 Reads each directory's ``metrics.json`` (written by ``evaluate.py``) and prints a markdown table: what each
 fictitious-play variant bought, in the terms issue "make R2 learn" is judged by. A difference the run did not
-evaluate (say, no single player) is shown as "-".
+evaluate (say, no single player) is shown as "-". With ``--training``, the training side instead, per seed
+directory: where Fig. 8's curves end (``fig8_fictitious_play.json``) and Algorithm 1's V^i
+(``fictitious_play/fictitious_play.json``).
 """
 
 from __future__ import annotations
@@ -33,13 +36,39 @@ def row(run: Path) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+def training_lines(run: Path) -> list[str]:
+    """Fig. 8's curve ends as a table, then one line of V^i per seed directory of ``run``."""
+    seeds = sorted(p for p in run.glob("seed*") if (p / "fig8_fictitious_play.json").is_file())
+    lines = ["| Fig. 8, expected episode reward where the curves end (last 100k env steps; +- standard error) "
+             "| fictitious play | single player | difference |", "|---" * 4 + "|"]
+    for seed in seeds:
+        ends = json.loads((seed / "fig8_fictitious_play.json").read_text())
+        fp, sp, diff = (ends[k] for k in ("fictitious_play", "single_player", "fictitious_play_minus_single_player"))
+        start, end = fp["window_env_steps"]
+        lines.append(f"| {seed.name} (env steps {int(start)}-{int(end)}) | {fp['mean']:.1f} +- {fp['sem']:.1f} | "
+                     f"{sp['mean']:.1f} +- {sp['sem']:.1f} | {diff['mean']:+.1f} +- {diff['sem']:.1f} |")
+    lines.append("")
+    for seed in seeds:
+        summary = json.loads((seed / "fictitious_play" / "fictitious_play.json").read_text())
+        values = ", ".join(f"{v:.1f} +- {e:.1f}" for v, e in zip(summary["V"], summary["V_sem"]))
+        lines.append(f"- {seed.name}: V = {values}; converged {summary['converged']}, {summary['frames']:,} env steps")
+    return lines
+
+
 def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path, help="evaluated run directories (each with metrics.json)")
-    runs = parser.parse_args(argv).runs
+    parser.add_argument("--training", action="store_true",
+                        help="per seed: Fig. 8's curve ends and Algorithm 1's V^i instead of the evaluation table")
+    args = parser.parse_args(argv)
+    runs = args.runs
     for run in runs:
         if not (run / "metrics.json").is_file():
             parser.error(f"{run} is invalid: allowed a directory with the metrics.json of evaluate.py")
+    if args.training:
+        for run in runs:
+            print("\n".join(training_lines(run)))
+        return
     print("| run | success | velocity (m/s) | time per goal (s) | success minus R2 neutral | minus single player | "
           "minus damped single player | head u2: f1 < 0 / f1 > 0 (split) | tests |")
     print("|---" * 9 + "|")

@@ -179,3 +179,19 @@ def test_compare_runs_prints_one_row_per_run(tmp_path):
     assert len(rows) == 2 and "| 0.900 |" in rows[1]
     assert "+0.100 [+0.050, +0.150] | - | - | 0.600 / 0.450 (+0.150) | 10 |" in rows[0]
     assert _run(sys.executable, "experiments/compare_runs.py", str(tmp_path / "none")).returncode == 2
+
+
+def test_compare_runs_training_reads_each_seeds_curve_ends_and_values(tmp_path):
+    seed = tmp_path / "run" / "seed0"
+    (seed / "fictitious_play").mkdir(parents=True)
+    (tmp_path / "run" / "metrics.json").write_text("{}")
+    end = {"mean": 250.0, "sem": 2.0, "batches": 25, "window_env_steps": [100.0, 200.0]}
+    (seed / "fig8_fictitious_play.json").write_text(json.dumps(
+        {"fictitious_play": end, "single_player": end | {"mean": 260.0},
+         "fictitious_play_minus_single_player": {"mean": -10.0, "sem": 3.0}}))
+    (seed / "fictitious_play" / "fictitious_play.json").write_text(json.dumps(
+        {"V": [100.0, 120.5], "V_sem": [1.0, 2.0], "converged": False, "frames": 4096}))
+    done = _run(sys.executable, "experiments/compare_runs.py", "--training", str(tmp_path / "run"))
+    assert done.returncode == 0, done.stderr
+    assert "| seed0 (env steps 100-200) | 250.0 +- 2.0 | 260.0 +- 2.0 | -10.0 +- 3.0 |" in done.stdout
+    assert "- seed0: V = 100.0 +- 1.0, 120.5 +- 2.0; converged False, 4,096 env steps" in done.stdout
