@@ -2,12 +2,13 @@
 
     python experiments/compare_runs.py results/fp_sampling results/fp_rounds4 results/paper
     python experiments/compare_runs.py --training results/paper
+    python experiments/compare_runs.py --seeds results/paper
 
 Reads each directory's ``metrics.json`` (written by ``evaluate.py``) and prints a markdown table: what each
 fictitious-play variant bought, in the terms issue "make R2 learn" is judged by. A difference the run did not
 evaluate (say, no single player) is shown as "-". With ``--training``, the training side instead, per seed
 directory: where Fig. 8's curves end (``fig8_fictitious_play.json``) and Algorithm 1's V^i
-(``fictitious_play/fictitious_play.json``).
+(``fictitious_play/fictitious_play.json``). With ``--seeds``, every controller's success rate per seed.
 """
 
 from __future__ import annotations
@@ -55,19 +56,32 @@ def training_lines(run: Path) -> list[str]:
     return lines
 
 
+def seed_lines(run: Path) -> list[str]:
+    """Every evaluated controller's success rate per seed and its standard deviation across seeds."""
+    controllers = json.loads((run / "metrics.json").read_text())["controllers"]
+    seeds = sorted(next(iter(controllers.values()))["seeds"])
+    lines = ["| Success rate per seed | " + " | ".join(s.replace("seed", "seed ") for s in seeds) + " | std |",
+             "|---" * (len(seeds) + 2) + "|"]
+    for name, c in controllers.items():
+        cells = [f"{c['seeds'][s]['success_rate']:.2f}" for s in seeds] + [f"{c['std_across_seeds']['success_rate']:.3f}"]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path, help="evaluated run directories (each with metrics.json)")
     parser.add_argument("--training", action="store_true",
                         help="per seed: Fig. 8's curve ends and Algorithm 1's V^i instead of the evaluation table")
+    parser.add_argument("--seeds", action="store_true", help="every controller's success rate per seed instead")
     args = parser.parse_args(argv)
     runs = args.runs
     for run in runs:
         if not (run / "metrics.json").is_file():
             parser.error(f"{run} is invalid: allowed a directory with the metrics.json of evaluate.py")
-    if args.training:
+    if args.training or args.seeds:
         for run in runs:
-            print("\n".join(training_lines(run)))
+            print("\n".join(training_lines(run) if args.training else seed_lines(run)))
         return
     print("| run | success | velocity (m/s) | time per goal (s) | success minus R2 neutral | minus single player | "
           "minus damped single player | head u2: f1 < 0 / f1 > 0 (split) | tests |")

@@ -195,3 +195,13 @@ def test_compare_runs_training_reads_each_seeds_curve_ends_and_values(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "| seed0 (env steps 100-200) | 250.0 +- 2.0 | 260.0 +- 2.0 | -10.0 +- 3.0 |" in done.stdout
     assert "- seed0: V = 100.0 +- 1.0, 120.5 +- 2.0; converged False, 4,096 env steps" in done.stdout
+
+
+def test_compare_runs_seeds_prints_each_controllers_success_per_seed(tmp_path):
+    seeds = {"seed0": {"success_rate": 0.9}, "seed1": {"success_rate": 0.7}}
+    metrics = {"controllers": {"vanilla_ppo": {"seeds": seeds, "std_across_seeds": {"success_rate": 0.1}}}}
+    (tmp_path / "metrics.json").write_text(json.dumps(metrics))
+    done = _run(sys.executable, "experiments/compare_runs.py", "--seeds", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    assert "| Success rate per seed | seed 0 | seed 1 | std |" in done.stdout
+    assert "| vanilla_ppo | 0.90 | 0.70 | 0.100 |" in done.stdout

@@ -114,7 +114,7 @@ algo:
     phase_patience: 3
     phase_budget_frames:
     - 450000
-    - 150000
+    - 450000
     first_player: R2
     eval_frames: 40000
     critic_warmup: false

@@ -1,6 +1,6 @@
 seed: 0
 stage: single_player
-run_dir: results/paper/seed0
+run_dir: results/fp_long/seed0
 device: cpu
 env:
   scenario: train
@@ -107,16 +107,20 @@ algo:
   fp:
     max_rounds: 2
     epsilon: 10.0
+    stop_rule: interval
     phase_epsilon:
     - 1.0
     - 1.0
     phase_patience: 3
     phase_budget_frames:
     - 450000
-    - 150000
+    - 450000
     first_player: R2
     eval_frames: 40000
     critic_warmup: false
+    frozen_player:
+    - sampling
+    - sampling
   curriculum_success: 0.8
 budget:
   num_envs: 32
@@ -136,4 +140,4 @@ collector:
 tests: null
 out: null
 steps: null
-resume: check
+resume: force

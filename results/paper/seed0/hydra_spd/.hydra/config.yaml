@@ -1,6 +1,6 @@
 seed: 0
 stage: single_player_damped
-run_dir: results/paper/seed0
+run_dir: results/fp_long/seed0
 device: cpu
 env:
   scenario: train
@@ -114,10 +114,13 @@ algo:
     phase_patience: 3
     phase_budget_frames:
     - 450000
-    - 150000
+    - 450000
     first_player: R2
     eval_frames: 40000
     critic_warmup: false
+    frozen_player:
+    - sampling
+    - sampling
   curriculum_success: 0.8
 budget:
   num_envs: 32

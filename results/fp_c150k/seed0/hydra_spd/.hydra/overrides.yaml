@@ -1,0 +1,5 @@
+- stage=single_player_damped
+- seed=0
+- run_dir=results/paper/seed0
+- env.num_threads=1
+- resume=force

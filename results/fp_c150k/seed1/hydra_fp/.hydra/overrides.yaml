@@ -1,0 +1,5 @@
+- stage=fictitious_play
+- seed=1
+- run_dir=results/paper/seed1
+- env.num_threads=1
+- resume=force

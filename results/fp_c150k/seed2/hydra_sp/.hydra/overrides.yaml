@@ -1,0 +1,5 @@
+- stage=single_player
+- seed=2
+- run_dir=results/paper/seed2
+- env.num_threads=1
+- resume=force
