@@ -79,3 +79,18 @@ def test_c1_distribution_maths_match_torch_distributions_bitwise():
     ref = torch.distributions.Categorical(logits=logits).sample()
     torch.manual_seed(3)
     assert torch.equal(categorical_sample(logits), ref)
+
+
+def test_mujoco_timers_splits_the_physics_step():
+    import json
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "experiments/mujoco_timers.py", "--num-envs", "2", "--steps", "3"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["mj_steps"] == 2 * 3 * 10  # snakes x control steps x physics steps per control step
+    timers = result["timers"]
+    assert timers["step"]["share"] == 1.0 and 0 < timers["constraint"]["share"] < 1
+    assert timers["forward"]["us_per_step"] <= timers["step"]["us_per_step"]
