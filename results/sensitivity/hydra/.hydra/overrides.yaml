@@ -1,0 +1,5 @@
+- run_dir=results/paper/seed0
+- out=results/sensitivity
+- tests=100
+- seed=0
+- env.num_threads=2
