@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/fp_rcr_seed0
+- algo.fp.max_rounds=3
+- env.num_threads=1
+- resume=force

@@ -1,0 +1,6 @@
+- stage=single_player_damped
+- seed=0
+- run_dir=results/probes/fp_rcr_seed0
+- algo.fp.max_rounds=3
+- env.num_threads=2
+- resume=force
