@@ -71,9 +71,10 @@ def seed_lines(run: Path) -> list[str]:
 def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path, help="evaluated run directories (each with metrics.json)")
-    parser.add_argument("--training", action="store_true",
-                        help="per seed: Fig. 8's curve ends and Algorithm 1's V^i instead of the evaluation table")
-    parser.add_argument("--seeds", action="store_true", help="every controller's success rate per seed instead")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--training", action="store_true",
+                      help="per seed: Fig. 8's curve ends and Algorithm 1's V^i instead of the evaluation table")
+    mode.add_argument("--seeds", action="store_true", help="every controller's success rate per seed instead")
     args = parser.parse_args(argv)
     runs = args.runs
     for run in runs:
