@@ -54,9 +54,9 @@ def main(argv: list[str]) -> None:
         if name == "mjNTIMER" or not data.timer[int(index)].number:
             continue
         us = 1e6 * data.timer[int(index)].duration / steps
-        rows[name.removeprefix("mjTIMER_").lower()] = {"us_per_step": round(us, 2),
-                                                       "share": round(us / (1e6 * total / steps), 3)}
-        print(f"{name:26s} {us:8.2f} us/step  {rows[name.removeprefix('mjTIMER_').lower()]['share']:6.1%}")
+        share = us / (1e6 * total / steps)
+        rows[name.removeprefix("mjTIMER_").lower()] = {"us_per_step": round(us, 2), "share": round(share, 3)}
+        print(f"{name:26s} {us:8.2f} us/step  {share:6.1%}")
     print(json.dumps({"mj_steps": steps, "env_wall_s": round(wall, 3), "mj_step_us": round(1e6 * total / steps, 2),
                       "env_us_per_mj_step": round(1e6 * wall / steps, 2), "timers": rows,
                       "num_envs": args.num_envs, "solver_iterations_last": int(data.solver_niter[0])}))
