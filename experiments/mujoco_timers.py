@@ -48,16 +48,16 @@ def main(argv: list[str]) -> None:
     run(args.steps)
     wall = time.perf_counter() - start
     steps = data.timer[int(mujoco.mjtTimer.mjTIMER_STEP)].number
-    total = data.timer[int(mujoco.mjtTimer.mjTIMER_STEP)].duration
+    step_us = 1e6 * data.timer[int(mujoco.mjtTimer.mjTIMER_STEP)].duration / steps
     rows = {}
     for name, index in mujoco.mjtTimer.__members__.items():
         if name == "mjNTIMER" or not data.timer[int(index)].number:
             continue
         us = 1e6 * data.timer[int(index)].duration / steps
-        share = us / (1e6 * total / steps)
+        share = us / step_us
         rows[name.removeprefix("mjTIMER_").lower()] = {"us_per_step": round(us, 2), "share": round(share, 3)}
         print(f"{name:26s} {us:8.2f} us/step  {share:6.1%}")
-    print(json.dumps({"mj_steps": steps, "env_wall_s": round(wall, 3), "mj_step_us": round(1e6 * total / steps, 2),
+    print(json.dumps({"mj_steps": steps, "env_wall_s": round(wall, 3), "mj_step_us": round(step_us, 2),
                       "env_us_per_mj_step": round(1e6 * wall / steps, 2), "timers": rows,
                       "num_envs": args.num_envs, "solver_iterations_last": int(data.solver_niter[0])}))
 

@@ -144,7 +144,7 @@ def run_tests(env_cfg: EnvConfig, policy, tests: int, max_steps: int, seed: int,
             if not running.any():
                 break
             env.hold(~running)  # a test that ended under every reading needs no more physics
-            td = env.step_mdp(td)  # the env's precomputed step_mdp (a third of the generic one's cost)
+            td = env.step_mdp(td)  # the env's precomputed step_mdp, the one collectors use
     stacked = np.stack(positions)
     readings = {r: t.record(stacked, dt, env_cfg.jam.v0) for r, t in trackers.items()}
     r2 = np.concatenate(r2_samples) if r2_samples else None

@@ -124,7 +124,7 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
     rounds = []
     converged = False
     for i in range(1, fp.max_rounds + 1):
-        k, name = (0 if player == "R2" else 1), f"{player[0]}{i}"
+        k, name = PLAYERS.index(player), f"{player[0]}{i}"
         record = trainer.phase(name, player, fp.phase_budget_frames[k],
                                reward_settled(fp.phase_epsilon[k], fp.phase_patience),
                                policy=acting_policy(controller, player, deterministic))
