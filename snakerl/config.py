@@ -272,6 +272,7 @@ class ControllerConfig:
     kf_options: list[float] = field(default_factory=lambda: [0.25, 0.5, 1.0])
     init_log_std: float = -2.0
     r2_init_log_std: Optional[float] = None  # R2's initial tonic noise (log std); None: init_log_std
+    c1_min_termination: float = 0.0  # floor of C1's switching probability while sampling (0: plain beta)
     mixing: MixingConfig = field(default_factory=MixingConfig)
 
     def __post_init__(self) -> None:
@@ -284,6 +285,8 @@ class ControllerConfig:
                "a number in [-10, 2]", self.init_log_std)
         _check(self.r2_init_log_std is None or (_finite(self.r2_init_log_std) and -10 <= self.r2_init_log_std <= 2),
                "controller.r2_init_log_std", "null or a number in [-10, 2]", self.r2_init_log_std)
+        _check(_finite(self.c1_min_termination) and 0 <= self.c1_min_termination < 1, "controller.c1_min_termination",
+               "a number in [0, 1)", self.c1_min_termination)
 
 
 @dataclass
@@ -301,6 +304,8 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     deliberation_cost: float = 0.01  # PPOC: margin added to the option advantage in beta's gradient
     option_entropy_coef: float = 0.01
+    option_entropy_steps: str = "all"  # all: pi_Omega's entropy bonus on every step; decisions: only where an
+    # option was (re)chosen, the steps its surrogate covers
 
     def __post_init__(self) -> None:
         _positive("algo.ppo.lr", self.lr, 1.0)
@@ -312,6 +317,8 @@ class PPOConfig:
         for name in ("entropy_coef", "critic_coef", "option_entropy_coef"):
             _non_negative(f"algo.ppo.{name}", getattr(self, name))
         _check(_finite(self.deliberation_cost), "algo.ppo.deliberation_cost", "a finite number", self.deliberation_cost)
+        _check(self.option_entropy_steps in ("all", "decisions"), "algo.ppo.option_entropy_steps", "all|decisions",
+               self.option_entropy_steps)
         _integer("algo.ppo.epochs", self.epochs, 1, 1000)
         _integer("algo.ppo.minibatch_size", self.minibatch_size, 1)
 

@@ -115,6 +115,27 @@ def test_option_terminates_when_beta_says_go():
     assert (td["option"] == 1).all()
 
 
+def test_min_termination_floors_switching_only_while_sampling():
+    """With beta ~ 0 the previous option ends at the floor's rate when sampling, never when acting
+    deterministically; beta itself (what the loss and the echo see) stays beta."""
+    c1 = make_c1()
+    c1.min_termination = 0.2
+    set_heads(c1, term_logit=-60.0, option_logits=[30.0, -30.0, 0.0])  # beta ~ 1e-26; pi_Omega picks 0
+    prev = torch.full((4000,), 2)
+    obs = torch.zeros(4000, observation_size(N))
+    obs[:, 4 + 2 * N] = 2.0
+    torch.manual_seed(0)
+    td = run_c1(c1, obs)
+    rate = float(td["option_switched"].float().mean())
+    assert 0.18 < rate < 0.22, rate
+    switched = td["option_switched"].squeeze(-1)
+    assert (td["option"].squeeze(-1)[switched] == 0).all() and torch.equal(td["option"].squeeze(-1)[~switched],
+                                                                             prev[~switched])
+    assert (td["beta"] < 1e-20).all()
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert not run_c1(c1, obs)["option_switched"].any()
+
+
 def test_deterministic_action_is_the_mean_and_repeatable():
     c1 = make_c1()
     obs = observation([-1, 0, 1, 2, 0, -1, 1])

@@ -15,6 +15,8 @@ ppo:
   max_grad_norm: 0.5
   deliberation_cost: 0.01     # PPOC: margin that makes switching options cost something
   option_entropy_coef: 0.01
+  option_entropy_steps: all   # all: pi_Omega's entropy bonus on every step; decisions: only on the steps where an
+                              # option was (re)chosen, those its surrogate covers (README, C1's options)
 fp:
   max_rounds: 2               # N macro-iterations: one R-phase long enough for R2 to learn its contact reaction,
                               # then one C-phase in which C1 learns to lean on it (README, Making R2 learn)

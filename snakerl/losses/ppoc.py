@@ -7,7 +7,8 @@ Terms, each returned under a ``loss_*`` key like torchrl's losses:
   option was (re)chosen, with the same advantages;
 - ``loss_termination``: the termination gradient beta(s, o_prev) (A_Omega(s, o_prev) + deliberation cost),
   A_Omega = Q(s, o_prev) - V(s), on the steps that had a previous option;
-- ``loss_entropy``: minus the entropy bonuses of the intra-option Gaussian and of pi_Omega;
+- ``loss_entropy``: minus the entropy bonuses of the intra-option Gaussian and of pi_Omega (pi_Omega's on every
+  step, or with ``option_entropy_steps=decisions`` only on the steps its surrogate covers);
 - ``loss_critic``: the option-value critic Q(s, o) regressed on the GAE value targets of the option taken.
 """
 
@@ -62,7 +63,9 @@ class PPOCLoss(nn.Module):
         loss_termination = _masked_mean(beta * option_advantage, valid)
 
         entropy = normal_entropy(std).sum(-1).mean()
-        option_entropy = -(log_pi_omega.exp() * log_pi_omega).sum(-1).mean()
+        option_entropy = -(log_pi_omega.exp() * log_pi_omega).sum(-1, keepdim=True)
+        option_entropy = _masked_mean(option_entropy, switched) if cfg.option_entropy_steps == "decisions" \
+            else option_entropy.mean()
         loss_entropy = -(cfg.entropy_coef * entropy + cfg.option_entropy_coef * option_entropy)
 
         q_taken = q.gather(-1, option)

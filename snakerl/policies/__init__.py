@@ -37,7 +37,7 @@ def build_controller(cfg: ControllerConfig, env_cfg: EnvConfig) -> Controller:
     if cfg.name == "vanilla_ppo":
         actor, critic = make_vanilla(n, cfg.hidden, cfg.layers)
         return Controller(cfg.name, actor, {"vanilla_actor": actor, "vanilla_critic": critic})
-    c1 = OptionCriticC1(n, list(cfg.kf_options), cfg.hidden, cfg.layers, cfg.init_log_std)
+    c1 = OptionCriticC1(n, list(cfg.kf_options), cfg.hidden, cfg.layers, cfg.init_log_std, cfg.c1_min_termination)
     networks: dict[str, nn.Module] = {"c1": c1}
     use_r2 = cfg.name == "contact_aware"
     mixer = TonicMixer(cfg.mixing.w1, cfg.mixing.w2, use_r2=use_r2)

@@ -64,9 +64,15 @@ class OptionCriticC1(TensorDictModuleBase):
     out_keys = ["c1_action", "c1_log_prob", "option", "option_switched", "option_log_prob", "beta", "kf",
                 "c1_feedback"]
 
-    def __init__(self, n_links: int, kf_options: list[float], hidden: int, layers: int, init_log_std: float):
+    def __init__(self, n_links: int, kf_options: list[float], hidden: int, layers: int, init_log_std: float,
+                 min_termination: float = 0.0):
         super().__init__()
         self.n = n_links
+        # sampling only: the previous option ends with probability max(beta, min_termination), so every option
+        # keeps being chosen now and then and its Q stays current (with beta -> 0 the untaken options' Q went
+        # stale and C1 stayed on whichever K_f it held); beta itself, the loss and the deterministic rule are
+        # unchanged
+        self.min_termination = float(min_termination)
         self.k = len(kf_options)
         self.obs_size = c1_input_size(n_links)
         self.prev_option_index = 4 + 2 * n_links  # zeta_13 for 4 links
@@ -118,7 +124,7 @@ class OptionCriticC1(TensorDictModuleBase):
             switch = beta > 0.5
             fresh = option_logits.argmax(-1)
         else:
-            switch = torch.bernoulli(beta).bool()
+            switch = torch.bernoulli(beta.clamp(min=self.min_termination)).bool()
             fresh = categorical_sample(option_logits)
         option = torch.where(switch, fresh, prev_c.squeeze(-1))
         idx = option.unsqueeze(-1)

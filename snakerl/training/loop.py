@@ -66,6 +66,7 @@ def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float) 
         options = batch.get("option").flatten()
         for k in range(int(options.max()) + 1):
             out[f"option_usage/{k}"] = float((options == k).float().mean())
+        out["option_switch_rate"] = float(batch.get("option_switched").float().mean())
     return out
 
 
