@@ -156,6 +156,27 @@ def test_r2_headroom_pairs_every_reflex_with_neutral(smoke_pipeline, tmp_path):
     assert (out / "table.md").read_text().count("\n| ") == len(REFLEXES) + 1
 
 
+def test_phase_values_pairs_each_phase_with_the_one_before(smoke_pipeline, tmp_path):
+    out = tmp_path / "values"
+    done = _run(sys.executable, "experiments/phase_values.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
+                "tests=2", "env.episode_steps=20", f"hydra.run.dir={tmp_path / 'hydra'}", timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    block = json.loads((out / "phase_values.json").read_text())["runs"]["."]
+    phases = [p.name for p in snapshot_dirs(smoke_pipeline)]
+    singles = [s for s in ("single_player", "single_player_damped") if (smoke_pipeline / s / "c1.pt").exists()]
+    assert singles
+    for mode in ("deterministic", "sampling"):
+        values, differences = block[mode]["values"], block[mode]["differences"]
+        assert list(values) == [*phases, *singles]
+        expected = [f"{b} - {a}" for a, b in zip(phases, phases[1:])]
+        expected += [f"{phases[-1]} - {s}" for s in singles]
+        assert list(differences) == expected
+        d = differences[expected[0]]["v_s0"]
+        a, b = values[phases[1]]["v_s0"]["mean"], values[phases[0]]["v_s0"]["mean"]
+        assert np.isclose(d["mean"], a - b) and d["ci95"][0] <= d["mean"] <= d["ci95"][1]
+    assert (out / "phase_values.md").read_text().count("\n| ") == 2 * len(expected) + 1
+
+
 def test_curve_end_reads_the_last_window_of_env_steps():
     history = [{"frames": 1000.0 * i, "episode_reward": float(i)} for i in range(1, 11)]
     history.append({"frames": 11000.0, "episode_reward": float("nan")})  # a batch that ended no episode

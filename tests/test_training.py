@@ -220,7 +220,9 @@ def test_trainer_resumes_from_its_checkpoint(tmp_path, env, train_env_cfg):
     budget = BudgetConfig(num_envs=NUM_ENVS, frames_per_batch=FRAMES, checkpoint_every=1)
     ctl = contact_aware(train_env_cfg, seed=0)
     learners = {"C1": make_learner(ctl, "C1", PPO)}
-    Trainer(tmp_path, env, ctl, learners, budget, seed=3).phase("C", "C1", FRAMES)
+    ended = []
+    Trainer(tmp_path, env, ctl, learners, budget, seed=3).phase("C", "C1", FRAMES, on_end=lambda: ended.append(1))
+    assert ended == [1]
     fresh = contact_aware(train_env_cfg, seed=1)
     fresh_learners = {"C1": make_learner(fresh, "C1", PPO)}
     resumed = Trainer(tmp_path, env, fresh, fresh_learners, budget, seed=3)
@@ -228,7 +230,9 @@ def test_trainer_resumes_from_its_checkpoint(tmp_path, env, train_env_cfg):
     assert resumed.state.phases["C"]["done"]
     assert all(same(ctl[k].state_dict(), fresh[k].state_dict()) for k in ctl.networks)
     assert str(fresh_learners["C1"].optimizer.state_dict()) == str(learners["C1"].optimizer.state_dict())
-    assert resumed.phase("C", "C1", FRAMES)["frames"] == FRAMES  # a finished phase is not run again
+    # a finished phase is not run again, nor its end hook (a snapshot would hold the resumed networks)
+    assert resumed.phase("C", "C1", FRAMES, on_end=lambda: ended.append(2))["frames"] == FRAMES
+    assert ended == [1]
     assert resumed.state.iteration == 1
 
 

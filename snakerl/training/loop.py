@@ -177,11 +177,13 @@ class Trainer:
 
     def phase(self, name: str, learner: str | None, max_frames: int,
               stop: Callable[[list[dict]], bool] | None = None, critics: tuple[str, ...] = (),
-              policy=None) -> dict:
+              policy=None, on_end: Callable[[], None] | None = None) -> dict:
         """Run (or finish, after a resume) phase ``name``; returns its record {"frames", "done", "value"}.
 
         ``learner`` names the player that learns; the learners in ``critics`` train their critics only (their
-        policies stay frozen). ``policy`` is what the collector runs (default: the controller's policy)."""
+        policies stay frozen). ``policy`` is what the collector runs (default: the controller's policy).
+        ``on_end`` runs when the phase ends in this call, before the checkpoint that records its end: never for
+        a phase a resume finds finished, whose networks are long gone from the controller."""
         record = self.state.phases.setdefault(name, {"frames": 0, "done": False, "value": math.nan})
         if record["done"] and record.get("ended_by") == "budget" and record["frames"] < max_frames:
             record["done"] = False  # its budget was extended on purpose (resume=force): the phase goes on
@@ -216,6 +218,8 @@ class Trainer:
                     record["ended_by"] = "budget" if record["frames"] >= max_frames else "stop rule"
                     break
             collector.shutdown()
+            if record["done"] and on_end is not None:
+                on_end()
             self.checkpoint()
         bar.close()
         return record

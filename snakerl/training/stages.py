@@ -116,10 +116,13 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
                       "fictitious play: C1 + R2, obstacle field", collector=cfg.collector)
     warmup = ("R2", "C1") if fp.critic_warmup else ()
     deterministic = frozenset(p for p, acts in zip(PLAYERS, fp.frozen_player) if acts == "deterministic")
+
+    def snapshot(phase: str):
+        return lambda: save_networks(controller, out / "snapshots" / phase)
+
     trainer.phase("evaluation", None, fp.eval_frames, critics=warmup,
-                  policy=acting_policy(controller, None, deterministic))
+                  policy=acting_policy(controller, None, deterministic), on_end=snapshot("evaluation"))
     values = [phase_value(trainer.phase_rows("evaluation"))]
-    save_networks(controller, out / "snapshots" / "evaluation")
     player = fp.first_player
     rounds = []
     converged = False
@@ -127,8 +130,7 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
         k, name = PLAYERS.index(player), f"{player[0]}{i}"
         record = trainer.phase(name, player, fp.phase_budget_frames[k],
                                reward_settled(fp.phase_epsilon[k], fp.phase_patience),
-                               policy=acting_policy(controller, player, deterministic))
-        save_networks(controller, out / "snapshots" / name)
+                               policy=acting_policy(controller, player, deterministic), on_end=snapshot(name))
         values.append(phase_value(trainer.phase_rows(name)))
         rounds.append({"round": i, "player": player, "frames": record["frames"], "value": values[-1][0],
                        "value_sem": values[-1][1]})

@@ -1,0 +1,6 @@
+- stage=pretrain
+- seed=2
+- run_dir=results/probes/c1_floor_dec_seed2
+- controller.c1_min_termination=0.02
+- algo.ppo.option_entropy_steps=decisions
+- env.num_threads=1
