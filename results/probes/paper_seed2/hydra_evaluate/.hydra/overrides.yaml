@@ -1,0 +1,4 @@
+- run_dir=results/probes/paper_seed2
+- tests=50
+- seed=8200
+- env.num_threads=1
