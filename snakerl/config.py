@@ -272,7 +272,7 @@ class ControllerConfig:
     kf_options: list[float] = field(default_factory=lambda: [0.25, 0.5, 1.0])
     init_log_std: float = -2.0
     r2_init_log_std: Optional[float] = None  # R2's initial tonic noise (log std); None: init_log_std
-    c1_min_termination: float = 0.0  # floor of C1's switching probability while sampling (0: plain beta)
+    c1_min_termination: float = 0.02  # floor of C1's switching probability while sampling (0: plain beta)
     mixing: MixingConfig = field(default_factory=MixingConfig)
 
     def __post_init__(self) -> None:

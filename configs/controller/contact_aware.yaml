@@ -10,7 +10,7 @@ kf_options: [0.25, 0.5, 1.0]   # one K_f per option of C1. ASSUMPTION (the paper
 init_log_std: -2.0              # tonic noise std 0.14 (u +-0.03): the gait turns hard at |u - 0.5| = 0.1
 r2_init_log_std: -0.7           # R2's own initial noise, std 0.5 (a fresh R2 only; C1's comes from its checkpoint);
                                 # null: init_log_std. With 0.14 R2 never left u2 = 0.5 (README, Making R2 learn)
-c1_min_termination: 0.0         # while sampling, C1's option ends with probability max(beta, this): keeps every
+c1_min_termination: 0.02        # while sampling, C1's option ends with probability max(beta, this): keeps every
                                 # option's Q current once beta has gone to 0 (README, C1's options)
 mixing:
   w1: 0.5               # u = w1 u1 + w2 u2 on triggered steps; w1 + w2 = 1, both > 0. ASSUMPTION
