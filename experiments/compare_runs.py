@@ -3,12 +3,15 @@
     python experiments/compare_runs.py results/fp_sampling results/fp_rounds4 results/paper
     python experiments/compare_runs.py --training results/paper
     python experiments/compare_runs.py --seeds results/paper
+    python experiments/compare_runs.py --pretrain results/paper results/c1_floor
 
 Reads each directory's ``metrics.json`` (written by ``evaluate.py``) and prints a markdown table: what each
 fictitious-play variant bought, in the terms issue "make R2 learn" is judged by. A difference the run did not
 evaluate (say, no single player) is shown as "-". With ``--training``, the training side instead, per seed
 directory: where Fig. 8's curves end (``fig8_fictitious_play.json``) and Algorithm 1's V^i
-(``fictitious_play/fictitious_play.json``). With ``--seeds``, every controller's success rate per seed.
+(``fictitious_play/fictitious_play.json``). With ``--seeds``, every controller's success rate per seed. With
+``--pretrain``, where each seed's C1 pretraining ended (``pretrain/curves.csv``; no evaluation needed): reward,
+speed and option use over the last 100k env steps, and when the curriculum reached its last accepting radius.
 """
 
 from __future__ import annotations
@@ -17,6 +20,10 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 AWARE = "obstacle_aware_ppoc_cpg"
 DIFFERENCES = ("aware_minus_r2_neutral", "aware_minus_single_player", "aware_minus_single_player_damped")
@@ -68,6 +75,31 @@ def seed_lines(run: Path) -> list[str]:
     return lines
 
 
+def pretrain_lines(runs: list[Path]) -> list[str]:
+    """One row per seed directory (or run) with a pretrain stage: where C1's pretraining curves end."""
+    from snakerl.evaluation.plots import curve_end, read_history  # torch and MuJoCo: only this mode needs them
+
+    lines = ["| pretraining | episode reward (last 100k env steps) | speed (m/s) | option use | switch rate | "
+             "env steps to the last accepting radius |", "|---" * 6 + "|"]
+    for run in runs:
+        for seed in sorted(p.parent.parent for p in run.glob("**/pretrain/curves.csv")):
+            history = read_history(seed / "pretrain")
+            if not history:
+                continue
+            end = history[-1]["frames"]
+            last = [r for r in history if r["frames"] > end - 100_000]
+            end_reward = curve_end(history, end, 100_000)
+            options = sorted(k for k in history[-1] if k.startswith("option_usage/"))
+            use = " / ".join(f"{np.nanmean([r.get(k, np.nan) for r in last]):.2f}" for k in options)
+            switch = [r["option_switch_rate"] for r in last if not np.isnan(r.get("option_switch_rate", np.nan))]
+            top = max(r["level"] for r in history)
+            reached = next(int(r["frames"]) for r in history if r["level"] == top)
+            lines.append(f"| `{seed}` | {end_reward['mean']:.1f} +- {end_reward['sem']:.1f} | "
+                         f"{np.mean([r['speed'] for r in last]):.3f} | {use} | "
+                         f"{f'{np.mean(switch):.3f}' if switch else '-'} | {reached:,} (level {int(top)}) |")
+    return lines
+
+
 def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path, help="evaluated run directories (each with metrics.json)")
@@ -75,8 +107,16 @@ def main(argv: list[str]) -> None:
     mode.add_argument("--training", action="store_true",
                       help="per seed: Fig. 8's curve ends and Algorithm 1's V^i instead of the evaluation table")
     mode.add_argument("--seeds", action="store_true", help="every controller's success rate per seed instead")
+    mode.add_argument("--pretrain", action="store_true", help="where each seed's C1 pretraining ended instead")
     args = parser.parse_args(argv)
     runs = args.runs
+    if args.pretrain:
+        lines = pretrain_lines(runs)
+        if len(lines) == 2:
+            parser.error("no pretrain/curves.csv under the runs given: allowed run or seed directories with a "
+                         "pretrain stage")
+        print("\n".join(lines))
+        return
     for run in runs:
         if not (run / "metrics.json").is_file():
             parser.error(f"{run} is invalid: allowed a directory with the metrics.json of evaluate.py")

@@ -67,7 +67,8 @@ def mean_ci(x: np.ndarray, seed: int) -> dict:
 
 def measure_run(cfg, env_cfg, run: Path, tests: int) -> dict:
     """Every controller's per-episode values, and the paired differences that Algorithm 1 and Fig. 8 read."""
-    controllers = {p.name: controller_policy("obstacle_aware_ppoc_cpg", cfg, env_cfg, run, p) for p in snapshot_dirs(run)}
+    controllers = {p.name: controller_policy("obstacle_aware_ppoc_cpg", cfg, env_cfg, run, p)
+                   for p in snapshot_dirs(run)}
     phases = list(controllers)
     for stage, name in SINGLE_PLAYERS.items():
         if (run / stage / "c1.pt").exists():

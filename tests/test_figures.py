@@ -202,6 +202,20 @@ def test_compare_runs_prints_one_row_per_run(tmp_path):
     assert _run(sys.executable, "experiments/compare_runs.py", str(tmp_path / "none")).returncode == 2
 
 
+def test_compare_runs_pretrain_reads_where_each_seeds_pretraining_ended(tmp_path):
+    stage = tmp_path / "run" / "seed3" / "pretrain"
+    stage.mkdir(parents=True)
+    rows = ["frames,episode_reward,speed,level,option_usage/0,option_usage/1,option_switch_rate"]
+    rows += [f"{50_000 * i},{10.0 * i},0.2,{min(i // 2, 2)},0.25,0.75,0.02" for i in range(1, 9)]
+    (stage / "curves.csv").write_text("\n".join(rows) + "\n")
+    done = _run(sys.executable, "experiments/compare_runs.py", "--pretrain", str(tmp_path / "run"))
+    assert done.returncode == 0, done.stderr
+    # the last 100k env steps: the batches at 350k and 400k (rewards 70, 80); level 2 first at 200k
+    assert f"| `{tmp_path / 'run' / 'seed3'}` | 75.0 +- 5.0 | 0.200 | 0.25 / 0.75 | 0.020 | 200,000 (level 2) |" \
+        in done.stdout
+    assert _run(sys.executable, "experiments/compare_runs.py", "--pretrain", str(tmp_path / "none")).returncode == 2
+
+
 def test_compare_runs_training_reads_each_seeds_curve_ends_and_values(tmp_path):
     seed = tmp_path / "run" / "seed0"
     (seed / "fictitious_play").mkdir(parents=True)
