@@ -1,0 +1,5 @@
+- run_dir=results/c1_floor/seed2
+- tests=50
+- seed=8200
+- env.num_threads=1
+- out=results/probes/c1_floor_seed2
