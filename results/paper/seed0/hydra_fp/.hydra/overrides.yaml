@@ -1,6 +1,4 @@
 - stage=fictitious_play
 - seed=0
-- run_dir=results/fp_long/seed0
-- algo.fp.phase_budget_frames=[450000,450000]
+- run_dir=results/c1_floor/seed0
 - env.num_threads=1
-- resume=force

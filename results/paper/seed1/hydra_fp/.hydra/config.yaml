@@ -1,6 +1,6 @@
 seed: 1
 stage: fictitious_play
-run_dir: results/fp_long/seed1
+run_dir: results/c1_floor/seed1
 device: cpu
 env:
   scenario: train
@@ -88,6 +88,7 @@ controller:
   - 1.0
   init_log_std: -2.0
   r2_init_log_std: -0.7
+  c1_min_termination: 0.02
   mixing:
     w1: 0.5
     w2: 0.5
@@ -104,6 +105,7 @@ algo:
     max_grad_norm: 0.5
     deliberation_cost: 0.01
     option_entropy_coef: 0.01
+    option_entropy_steps: all
   fp:
     max_rounds: 2
     epsilon: 10.0
@@ -140,4 +142,4 @@ collector:
 tests: null
 out: null
 steps: null
-resume: force
+resume: check

@@ -1,6 +1,4 @@
 - stage=fictitious_play
 - seed=1
-- run_dir=results/fp_long/seed1
-- algo.fp.phase_budget_frames=[450000,450000]
+- run_dir=results/c1_floor/seed1
 - env.num_threads=1
-- resume=force

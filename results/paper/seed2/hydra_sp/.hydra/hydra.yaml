@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: results/fp_long/seed2/hydra_sp
+    dir: results/c1_floor/seed2/hydra_sp
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -111,19 +111,17 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=results/fp_long/seed2/hydra_sp
+    - hydra.run.dir=results/c1_floor/seed2/hydra_sp
     - hydra.mode=RUN
     task:
     - stage=single_player
     - seed=2
-    - run_dir=results/fp_long/seed2
-    - algo.fp.phase_budget_frames=[450000,450000]
+    - run_dir=results/c1_floor/seed2
     - env.num_threads=1
-    - resume=force
   job:
     name: train
     chdir: false
-    override_dirname: algo.fp.phase_budget_frames=[450000,450000],env.num_threads=1,resume=force,run_dir=results/fp_long/seed2,seed=2,stage=single_player
+    override_dirname: env.num_threads=1,run_dir=results/c1_floor/seed2,seed=2,stage=single_player
     id: ???
     num: ???
     config_name: config
@@ -148,7 +146,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/results/fp_long/seed2/hydra_sp
+    output_dir: /work/main/results/c1_floor/seed2/hydra_sp
     choices:
       collector: local
       budget: paper

@@ -1,6 +1,4 @@
 - stage=single_player
 - seed=2
-- run_dir=results/fp_long/seed2
-- algo.fp.phase_budget_frames=[450000,450000]
+- run_dir=results/c1_floor/seed2
 - env.num_threads=1
-- resume=force

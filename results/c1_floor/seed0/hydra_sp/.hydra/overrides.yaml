@@ -1,4 +1,0 @@
-- stage=single_player
-- seed=0
-- run_dir=results/c1_floor/seed0
-- env.num_threads=1

@@ -1,0 +1,6 @@
+- stage=single_player
+- seed=2
+- run_dir=results/fp_long/seed2
+- algo.fp.phase_budget_frames=[450000,450000]
+- env.num_threads=1
+- resume=force
