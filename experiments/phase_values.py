@@ -10,7 +10,8 @@ training field, each acting on its mean (``deterministic``) and sampling as in t
 same torch seed for every controller). Two values per episode:
 
 - ``v_s0``: the discounted return from the reset, sum gamma^t r_t, the V^i(s0) of Algorithm 1 (with gamma =
-  0.99 it weighs the first ~30 s, so the reset's goal and field, which every controller meets alike);
+  0.99 its weight halves every ~7 s, so it is mostly the reset's goal and field, which every controller meets
+  alike);
 - ``episode_reward``: the undiscounted reward of the whole episode, Fig. 8's y axis (later goals are drawn from
   the same seeded stream, in the order the snakes reach them).
 
