@@ -1,0 +1,4 @@
+- run_dir=results/paper
+- tests=16
+- seed=8300
+- env.num_threads=1
