@@ -273,6 +273,7 @@ class ControllerConfig:
     init_log_std: float = -2.0
     r2_init_log_std: Optional[float] = None  # R2's initial tonic noise (log std); None: init_log_std
     c1_min_termination: float = 0.02  # floor of C1's switching probability while sampling (0: plain beta)
+    r2_mirror: bool = False  # R2 left-right symmetric: steering odd, noise and value even under the reflection
     mixing: MixingConfig = field(default_factory=MixingConfig)
 
     def __post_init__(self) -> None:
@@ -287,6 +288,7 @@ class ControllerConfig:
                "controller.r2_init_log_std", "null or a number in [-10, 2]", self.r2_init_log_std)
         _check(_finite(self.c1_min_termination) and 0 <= self.c1_min_termination < 1, "controller.c1_min_termination",
                "a number in [0, 1)", self.c1_min_termination)
+        _check(isinstance(self.r2_mirror, bool), "controller.r2_mirror", "true|false", self.r2_mirror)
 
 
 @dataclass

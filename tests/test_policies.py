@@ -303,3 +303,46 @@ def test_vanilla_actor_outputs_bounded_commands_from_state(scale):
     assert critic(td)["state_value"].shape == (64, 1)
     with pytest.raises(RuntimeError):  # it reads `state` (4 + n entries), not the full observation
         actor(TensorDict({"state": torch.randn(3, observation_size(N))}, batch_size=[3]))
+
+
+def test_observation_mirror_is_a_reflection_that_swaps_the_contact_quadrants():
+    """M M = I, and M maps the contact pairs of a touch vector to those of its reflection (A <-> B, C <-> D)."""
+    from snakerl.env.snake_env import observation_mirror
+    from snakerl.robot.builder import SENSOR_QUADRANTS, contact_vector
+
+    m = observation_mirror(N)
+    assert torch.equal(m @ m, torch.eye(observation_size(N)))
+    order = list(SENSOR_QUADRANTS)  # A, B, C, D: (x sign, y sign)
+    reflected = [order.index(next(k for k, (sx, sy) in SENSOR_QUADRANTS.items() if (sx, sy) == (qx, -qy)))
+                 for qx, qy in SENSOR_QUADRANTS.values()]
+    touch = torch.rand(3, N + 1, 4, generator=torch.Generator().manual_seed(0)).double().numpy()
+    f, f_reflected = (torch.from_numpy(contact_vector(t.reshape(3, -1))).float()
+                      for t in (touch, touch[..., reflected]))
+    start = 4 + N + c1_feedback_size(N)
+    block = m[start:start + 2 * (N + 1), start:start + 2 * (N + 1)]
+    assert torch.allclose(f @ block.T, f_reflected)
+
+
+def test_mirror_symmetric_r2_steers_oddly_and_keeps_noise_and_value_even(env_config):
+    """controller.r2_mirror: R2's mean a2 changes sign under the reflection, its scale and value do not."""
+    from snakerl.env.snake_env import observation_mirror
+
+    torch.manual_seed(0)
+    controller = build_controller(ControllerConfig(hidden=16, layers=3, r2_mirror=True), env_config("train"))
+    actor, critic = controller["r2_actor"], controller["r2_critic"]
+    obs = torch.randn(B, observation_size(N), generator=torch.Generator().manual_seed(2))
+    with torch.no_grad():  # make the output layer's weights large so the test is not passed by a near-zero R2
+        actor.module[0].module[0].inner.net[-1].weight.normal_()
+    outs = []
+    for x in (obs, obs @ observation_mirror(N).T):
+        td = TensorDict({"observation": x}, [B])
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            actor(td)
+        critic(td)
+        outs.append(td)
+    assert outs[0]["r2_loc"].abs().min() > 1e-3
+    assert torch.allclose(outs[1]["r2_loc"], -outs[0]["r2_loc"], atol=1e-6)
+    assert torch.allclose(outs[1]["r2_scale"], outs[0]["r2_scale"], atol=1e-6)
+    assert torch.allclose(outs[1]["r2_value"], outs[0]["r2_value"], atol=1e-6)
+    plain = build_controller(ControllerConfig(hidden=16, layers=3), env_config("train"))["r2_actor"]
+    assert set(plain.state_dict()) != set(actor.state_dict())  # a plain R2's weights do not load into a mirrored one

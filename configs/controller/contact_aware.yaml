@@ -12,6 +12,8 @@ r2_init_log_std: -0.7           # R2's own initial noise, std 0.5 (a fresh R2 on
                                 # null: init_log_std. With 0.14 R2 never left u2 = 0.5 (README, Making R2 learn)
 c1_min_termination: 0.02        # while sampling, C1's option ends with probability max(beta, this): keeps every
                                 # option's Q current once beta has gone to 0 (README, C1's options)
+r2_mirror: false                # true: R2 left-right symmetric, it can steer by contact or a post's side, not
+                                # by a constant bias (README, A mirror-symmetric R2)
 mixing:
   w1: 0.5               # u = w1 u1 + w2 u2 on triggered steps; w1 + w2 = 1, both > 0. ASSUMPTION
   w2: 0.5

@@ -58,6 +58,23 @@ def observation_scale(n_links: int) -> torch.Tensor:
     return torch.tensor([v for part in parts for v in part], dtype=DTYPE)
 
 
+def observation_mirror(n_links: int) -> torch.Tensor:
+    """M with zeta(mirrored world) = M zeta: the left-right reflection (y -> -y in the body frame).
+
+    Bearings, their rates and curvatures change sign; C1's raw tonic actions too (u -> 1 - u swaps the two
+    chambers); each body's contact pair (B - C, D - A) becomes (-(D - A), -(B - C)), since the reflection swaps
+    quadrants A <-> B and C <-> D; distances, the option and beta stay.
+    """
+    n = n_links
+    signs = [1.0, 1.0, -1.0, -1.0] + [-1.0] * n + [-1.0] * n + [1.0, 1.0]
+    m = torch.diag(torch.tensor(signs + [0.0] * (2 * (n + 1)) + [1.0, -1.0], dtype=DTYPE))
+    contacts = 4 + n + c1_feedback_size(n)
+    for body in range(n + 1):
+        i = contacts + 2 * body
+        m[i, i + 1] = m[i + 1, i] = -1.0
+    return m
+
+
 def heading_of(qpos: np.ndarray, bend: np.ndarray | None = None) -> np.ndarray:
     """The snake's locomotion direction: the mean yaw of its n+1 rigid bodies.
 

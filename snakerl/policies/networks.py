@@ -27,3 +27,19 @@ class Scaled(nn.Module):
 
 def scaled_mlp(scale: torch.Tensor, out_features: int, hidden: int, layers: int) -> nn.Module:
     return Scaled(scale, mlp(scale.numel(), out_features, hidden, layers))
+
+
+class MirrorSymmetric(nn.Module):
+    """f(x) = (net(x) + sign * net(M x)) / 2: with M the world's left-right reflection (M M = I), entries of
+    ``sign`` -1 are odd under it (steering actions) and +1 even (values, noise scales). A policy built so
+    can only steer by what breaks the symmetry (a contact on one side, a post on one side), never by a
+    constant bias."""
+
+    def __init__(self, net: nn.Module, mirror: torch.Tensor, sign: torch.Tensor):
+        super().__init__()
+        self.inner = net
+        self.register_buffer("mirror", mirror.clone(), persistent=False)
+        self.register_buffer("sign", sign.clone(), persistent=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return 0.5 * (self.inner(x) + self.sign * self.inner(x @ self.mirror.T))

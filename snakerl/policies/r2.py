@@ -12,24 +12,34 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import nn
 from torchrl.modules import IndependentNormal, NormalParamExtractor, ProbabilisticActor, ValueOperator
 
-from snakerl.env.snake_env import observation_scale
+from snakerl.env.snake_env import observation_mirror, observation_scale
 from snakerl.policies.c1 import INITIAL_MEAN_SCALE
-from snakerl.policies.networks import scaled_mlp
+from snakerl.policies.networks import MirrorSymmetric, scaled_mlp
 
 
-def make_r2(n_links: int, hidden: int, layers: int, init_std: float) -> tuple[ProbabilisticActor, ValueOperator]:
-    """Actor (a2 ~ N(loc(zeta), scale(zeta)), scale starting at ``init_std``) and critic, both reading all of zeta."""
+def make_r2(n_links: int, hidden: int, layers: int, init_std: float, mirror: bool = False
+            ) -> tuple[ProbabilisticActor, ValueOperator]:
+    """Actor (a2 ~ N(loc(zeta), scale(zeta)), scale starting at ``init_std``) and critic, both reading all of zeta.
+
+    ``mirror``: both are made left-right symmetric (``MirrorSymmetric``): loc odd, scale and value even under the
+    reflection of zeta, so what R2 learns from a contact on one side holds, reflected, for the other side.
+    """
     scale = observation_scale(n_links)
     body = scaled_mlp(scale, 2 * n_links, hidden, layers)
+    critic_net = scaled_mlp(scale, 1, hidden, layers)
     with torch.no_grad():  # a2 starts near 0 (u2 = 0.5): a random R2 must not bias the gait by itself
         body.net[-1].weight[:n_links] *= INITIAL_MEAN_SCALE
         body.net[-1].bias[:n_links] = 0.0
+    if mirror:
+        reflection = observation_mirror(n_links)
+        body = MirrorSymmetric(body, reflection, torch.cat((-torch.ones(n_links), torch.ones(n_links))))
+        critic_net = MirrorSymmetric(critic_net, reflection, torch.ones(1))
     net = nn.Sequential(body, NormalParamExtractor(scale_mapping=f"biased_softplus_{init_std}"))
     module = TensorDictModule(net, in_keys=["observation"], out_keys=["r2_loc", "r2_scale"])
     actor = ProbabilisticActor(module, in_keys={"loc": "r2_loc", "scale": "r2_scale"}, out_keys=["r2_action"],
                                distribution_class=IndependentNormal, return_log_prob=True,
                                log_prob_key="r2_log_prob")
-    critic = ValueOperator(scaled_mlp(scale, 1, hidden, layers), in_keys=["observation"], out_keys=["r2_value"])
+    critic = ValueOperator(critic_net, in_keys=["observation"], out_keys=["r2_value"])
     return actor, critic
 
 
