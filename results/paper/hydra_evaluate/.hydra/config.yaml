@@ -8,7 +8,7 @@ env:
   control_dt: 0.1
   physics_dt: 0.01
   episode_steps: 1000
-  num_threads: 2
+  num_threads: 1
   contact_scale: 1.0
   obstacle_sensing_range: 1.0
   failures_end_tasks: true
@@ -89,6 +89,7 @@ controller:
   init_log_std: -2.0
   r2_init_log_std: -0.7
   c1_min_termination: 0.02
+  r2_mirror: false
   mixing:
     w1: 0.5
     w2: 0.5

@@ -1,0 +1,5 @@
+- run_dir=results/probes/r2_mirror_seed0
+- tests=50
+- seed=8200
+- controller.r2_mirror=true
+- env.num_threads=1

@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/r2_mirror_seed0
+- controller.r2_mirror=true
+- env.num_threads=1
+- resume=force
