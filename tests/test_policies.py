@@ -346,3 +346,12 @@ def test_mirror_symmetric_r2_steers_oddly_and_keeps_noise_and_value_even(env_con
     assert torch.allclose(outs[1]["r2_value"], outs[0]["r2_value"], atol=1e-6)
     plain = build_controller(ControllerConfig(hidden=16, layers=3), env_config("train"))["r2_actor"]
     assert set(plain.state_dict()) != set(actor.state_dict())  # a plain R2's weights do not load into a mirrored one
+
+
+def test_a_mirrored_r2_file_is_refused_by_a_plain_r2_naming_the_setting(env_config, tmp_path):
+    from snakerl.training.checkpoint import CheckpointError, load_into
+
+    mirrored = build_controller(ControllerConfig(hidden=8, layers=2, r2_mirror=True), env_config("train"))
+    plain = build_controller(ControllerConfig(hidden=8, layers=2), env_config("train"))
+    with pytest.raises(CheckpointError, match="controller.r2_mirror"):
+        load_into(plain["r2_actor"], mirrored["r2_actor"].state_dict(), tmp_path / "r2.pt")

@@ -80,5 +80,5 @@ def load_into(module: nn.Module, state: Any, path: Path) -> None:
     except (RuntimeError, TypeError, AttributeError, KeyError) as err:
         reason = (str(err).strip().splitlines() or [type(err).__name__])[-1].strip()[:200]
         raise CheckpointError(f"{path} does not fit the configured networks ({reason}); allowed a file trained with "
-                              "the same env.robot.n_links, controller.hidden, controller.layers and "
-                              "controller.kf_options") from None
+                              "the same env.robot.n_links, controller.hidden, controller.layers, "
+                              "controller.kf_options and controller.r2_mirror") from None
