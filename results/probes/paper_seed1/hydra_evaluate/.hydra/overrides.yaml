@@ -1,0 +1,5 @@
+- run_dir=results/paper/seed1
+- tests=50
+- seed=8200
+- env.num_threads=1
+- out=results/probes/paper_seed1
