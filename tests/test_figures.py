@@ -240,3 +240,25 @@ def test_compare_runs_seeds_prints_each_controllers_success_per_seed(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "| Success rate per seed | seed 0 | seed 1 | std |" in done.stdout
     assert "| vanilla_ppo | 0.90 | 0.70 | 0.100 |" in done.stdout
+
+
+def test_r2_features_finds_the_signal_u2_follows(smoke_pipeline, tmp_path):
+    """On synthetic samples the fit gives the whole variance to the group u2 was made from; on the smoke run
+    the script writes a row per link of every run it finds."""
+    from experiments.r2_features import fit_run
+
+    rng = np.random.default_rng(0)
+    samples = {"bearing": np.sin(rng.uniform(-3, 3, (400, 1))), "contact": np.tanh(rng.normal(size=(400, 10))),
+               "curvature": rng.normal(size=(400, 4))}
+    samples["u2"] = np.concatenate((0.3 * samples["bearing"], 0.2 * samples["contact"][:, :1] + 0.05), axis=1)
+    links = fit_run(samples)["links"]
+    assert np.isclose(links["link1"]["r2_alone"]["bearing"], 1.0) and links["link1"]["r2_alone"]["contact"] < 0.05
+    assert links["link2"]["r2_alone"]["contact"] > 0.99 and links["link2"]["r2_alone"]["curvature"] < 0.05
+    assert np.isclose(links["link2"]["mean"], 0.05 + 0.2 * samples["contact"][:, 0].mean())
+
+    out = tmp_path / "features"
+    done = _run(sys.executable, "experiments/r2_features.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
+                "tests=2", "budget.eval_max_steps=30", f"hydra.run.dir={tmp_path / 'hydra'}", timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    block = json.loads((out / "r2_features.json").read_text())["runs"]["."]
+    assert (out / "r2_features.md").read_text().count("\n| ") == len(block["links"]) + 1

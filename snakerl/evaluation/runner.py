@@ -67,8 +67,8 @@ PAIRED = {
 }
 FAILURE_TIMEOUT = 3
 STALL_WINDOW_S = 30.0
-TRACE_KEYS = ("head_position", "reward", "contact_force", "tonic_c1", "tonic_r2", "tonic_mixed", "kf", "curvature",
-              "event", "option", "beta")
+TRACE_KEYS = ("head_position", "reward", "contact_force", "obstacle", "tonic_c1", "tonic_r2", "tonic_mixed", "kf",
+              "curvature", "event", "option", "beta")
 
 
 class ReadingTracker:
