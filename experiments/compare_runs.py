@@ -48,13 +48,16 @@ def training_lines(run: Path) -> list[str]:
     """Fig. 8's curve ends as a table, then one line of V^i per seed directory of ``run``."""
     seeds = sorted(p for p in run.glob("seed*") if (p / "fig8_fictitious_play.json").is_file())
     lines = ["| Fig. 8, expected episode reward where the curves end (last 100k env steps; +- standard error) "
-             "| fictitious play | single player | difference |", "|---" * 4 + "|"]
+             "| fictitious play | single player | difference | single player in its frozen evaluation phase |",
+             "|---" * 5 + "|"]
     for seed in seeds:
         ends = json.loads((seed / "fig8_fictitious_play.json").read_text())
         fp, sp, diff = (ends[k] for k in ("fictitious_play", "single_player", "fictitious_play_minus_single_player"))
+        first = ends.get("single_player_evaluation_phase")
         start, end = fp["window_env_steps"]
         lines.append(f"| {seed.name} (env steps {int(start)}-{int(end)}) | {fp['mean']:.1f} +- {fp['sem']:.1f} | "
-                     f"{sp['mean']:.1f} +- {sp['sem']:.1f} | {diff['mean']:+.1f} +- {diff['sem']:.1f} |")
+                     f"{sp['mean']:.1f} +- {sp['sem']:.1f} | {diff['mean']:+.1f} +- {diff['sem']:.1f} | "
+                     + (f"{first['mean']:.1f} +- {first['sem']:.1f} |" if first else "- |"))
     lines.append("")
     for seed in seeds:
         summary = json.loads((seed / "fictitious_play" / "fictitious_play.json").read_text())

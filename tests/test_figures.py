@@ -55,6 +55,13 @@ def test_figures_table_and_recording(smoke_pipeline, tmp_path):
     assert ends["fictitious_play"]["window_env_steps"] == ends["single_player"]["window_env_steps"]
     assert np.isclose(ends["fictitious_play_minus_single_player"]["mean"],
                       ends["fictitious_play"]["mean"] - ends["single_player"]["mean"])
+    single = read_history(smoke_pipeline / "single_player")
+    first_phase = phase_spans(single)[0]
+    assert first_phase[0] == "evaluation"
+    expected = curve_end(single, first_phase[2], first_phase[2] - first_phase[1])
+    read = ends["single_player_evaluation_phase"]
+    assert read["window_env_steps"] == expected["window_env_steps"] == [first_phase[1], first_phase[2]]
+    assert np.isclose(read["mean"], expected["mean"]) and read["batches"] == expected["batches"] >= 1
 
     # aggregate.py on a two-seed sweep: one job dir per seed with metrics.json and Hydra's config
     sweep = tmp_path / "sweep"
@@ -228,7 +235,7 @@ def test_compare_runs_training_reads_each_seeds_curve_ends_and_values(tmp_path):
         {"V": [100.0, 120.5], "V_sem": [1.0, 2.0], "converged": False, "frames": 4096}))
     done = _run(sys.executable, "experiments/compare_runs.py", "--training", str(tmp_path / "run"))
     assert done.returncode == 0, done.stderr
-    assert "| seed0 (env steps 100-200) | 250.0 +- 2.0 | 260.0 +- 2.0 | -10.0 +- 3.0 |" in done.stdout
+    assert "| seed0 (env steps 100-200) | 250.0 +- 2.0 | 260.0 +- 2.0 | -10.0 +- 3.0 | - |" in done.stdout
     assert "- seed0: V = 100.0 +- 1.0, 120.5 +- 2.0; converged False, 4,096 env steps" in done.stdout
 
 

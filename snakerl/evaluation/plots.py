@@ -146,6 +146,9 @@ def plot_fictitious_play(run: Path, out: Path) -> Path | None:
         fp, sp = ends["fictitious_play"], ends["single_player"]
         ends["fictitious_play_minus_single_player"] = {"mean": fp["mean"] - sp["mean"],
                                                        "sem": math.hypot(fp["sem"], sp["sem"])}
+        # the paper's single player never surpasses where its frozen evaluation phase ended: read that too
+        _, start, stop = phase_spans(single)[0]
+        ends["single_player_evaluation_phase"] = curve_end(single, stop, stop - start)
     top = ax.get_ylim()[1]
     for name, start, end in spans:
         ax.text((start + end) / 2, top, name, ha="center", va="bottom", fontsize=8)
