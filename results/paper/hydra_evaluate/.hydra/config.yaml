@@ -8,7 +8,7 @@ env:
   control_dt: 0.1
   physics_dt: 0.01
   episode_steps: 1000
-  num_threads: 1
+  num_threads: 2
   contact_scale: 1.0
   obstacle_sensing_range: 1.0
   failures_end_tasks: true

@@ -117,11 +117,11 @@ hydra:
     - run_dir=results/paper
     - tests=100
     - seed=0
-    - env.num_threads=1
+    - env.num_threads=2
   job:
     name: evaluate
     chdir: false
-    override_dirname: env.num_threads=1,run_dir=results/paper,seed=0,tests=100
+    override_dirname: env.num_threads=2,run_dir=results/paper,seed=0,tests=100
     id: ???
     num: ???
     config_name: config

@@ -1,4 +1,4 @@
 - run_dir=results/paper
 - tests=100
 - seed=0
-- env.num_threads=1
+- env.num_threads=2
