@@ -253,12 +253,20 @@ class EnvConfig:
         return int(round(self.control_dt / self.physics_dt))
 
 
+MIXING_MODES = ("linear", "residual")
+
+
 @dataclass
 class MixingConfig:
+    """How R2's tonic input joins C1's on triggered steps: ``linear`` is eq. (4), u = w1 u1 + w2 u2;
+    ``residual`` is u = clip(u1 + w2 (u2 - 0.5), 0, 1): R2 keeps the same authority, C1 is not damped by w1."""
+
     w1: float = 0.5
     w2: float = 0.5
+    mode: str = "linear"
 
     def __post_init__(self) -> None:
+        _check(self.mode in MIXING_MODES, "controller.mixing.mode", "|".join(MIXING_MODES), self.mode)
         _check(_finite(self.w1) and 0 < self.w1 < 1, "controller.mixing.w1", "a number in (0, 1)", self.w1)
         _check(_finite(self.w2) and 0 < self.w2 < 1, "controller.mixing.w2", "a number in (0, 1)", self.w2)
         _check(abs(self.w1 + self.w2 - 1) < 1e-6, "controller.mixing.w1+w2", "w1 + w2 == 1", self.w1 + self.w2)

@@ -216,6 +216,21 @@ def test_mixer_mixes_only_on_event_steps():
     assert td["action"].shape == (len(event), N + 1)
 
 
+def test_residual_mixer_adds_r2_around_half_without_damping_c1():
+    event = [True, False, True, True, False, True]
+    td = mixer_input(event)
+    td["c1_action"][0] = 6.0  # u1 near 1: the residual is clipped to the tonic range
+    td["r2_action"][0] = 6.0
+    td = TonicMixer(0.5, 0.5, use_r2=True, mode="residual")(td)
+    u1, u2, u = td["tonic_c1"], td["tonic_r2"], td["tonic_mixed"]
+    ev = torch.tensor(event)
+    assert torch.equal(u[ev], torch.clamp(u1[ev] + 0.5 * (u2[ev] - 0.5), 0.0, 1.0))
+    assert torch.equal(u[~ev], u1[~ev])
+    assert u.max() <= 1.0 and u[0].eq(1.0).all()
+    td["r2_action"].zero_()  # R2 at u2 = 0.5 leaves C1's input as it is
+    assert torch.equal(TonicMixer(0.5, 0.5, use_r2=True, mode="residual")(td)["tonic_mixed"], td["tonic_c1"])
+
+
 def test_mixer_without_r2_is_u1():
     td = mixer_input([True, False, True])
     del td["r2_action"]

@@ -404,6 +404,7 @@ def test_smoke_vanilla_cli(tmp_path):
 
 BAD = {
     "controller.mixing.w1=1.5": "controller.mixing.w1",
+    "controller.mixing.mode=sum": "controller.mixing.mode",
     "stage=nonsense": "stage",
     "seed=abc": "seed",
     "env.robot.n_links=3": "env.robot.n_links",

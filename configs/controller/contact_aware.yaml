@@ -17,3 +17,5 @@ r2_mirror: false                # true: R2 left-right symmetric, it can steer by
 mixing:
   w1: 0.5               # u = w1 u1 + w2 u2 on triggered steps; w1 + w2 = 1, both > 0. ASSUMPTION
   w2: 0.5
+  mode: linear          # linear: eq. (4). residual: u = clip(u1 + w2 (u2 - 0.5), 0, 1), C1 undamped, R2 at 0.5
+                        # is C1 alone (README, R2 as a residual)

@@ -40,7 +40,7 @@ def build_controller(cfg: ControllerConfig, env_cfg: EnvConfig) -> Controller:
     c1 = OptionCriticC1(n, list(cfg.kf_options), cfg.hidden, cfg.layers, cfg.init_log_std, cfg.c1_min_termination)
     networks: dict[str, nn.Module] = {"c1": c1}
     use_r2 = cfg.name == "contact_aware"
-    mixer = TonicMixer(cfg.mixing.w1, cfg.mixing.w2, use_r2=use_r2)
+    mixer = TonicMixer(cfg.mixing.w1, cfg.mixing.w2, use_r2=use_r2, mode=cfg.mixing.mode)
     if use_r2:
         r2_log_std = cfg.init_log_std if cfg.r2_init_log_std is None else cfg.r2_init_log_std
         r2_actor, r2_critic = make_r2(n, cfg.hidden, cfg.layers, math.exp(r2_log_std), cfg.r2_mirror)
