@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -12,9 +13,9 @@ from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from snakerl.config import to_object
+from snakerl.config import ConfigError, to_object
 from snakerl.evaluation.metrics import paired_difference, pool_tests, r2_response
-from snakerl.evaluation.runner import CONTROLLERS, PAPER_ROWS, evaluate_run
+from snakerl.evaluation.runner import CONTROLLERS, PAPER_ROWS, check_mixer, evaluate_run
 from snakerl.policies import build_controller, hold_r2_neutral
 from snakerl.training.stages import FINAL_FILES
 
@@ -87,6 +88,24 @@ def test_r2_neutral_keeps_c1_and_the_mixer(env_config):
     torch.testing.assert_close(neutral["tonic_mixed"], torch.where(event, w1 * u1 + w2 * 0.5, u1))
     with pytest.raises(ValueError, match="contact_aware"):
         hold_r2_neutral(build_controller(replace(cfg.controller, name="ppoc_cpg"), env_cfg))
+
+
+def test_evaluation_refuses_a_mixer_the_run_was_not_trained_with(tmp_path):
+    """The mixer has no weights: a residual-trained run evaluated with the linear mixer would load and run
+    silently, so the run's record (a forced resume's change included) decides."""
+    with initialize_config_dir(version_base="1.3", config_dir=str(ROOT / "configs")):
+        cfg = to_object(compose(config_name="config"))
+    run = tmp_path / "run"
+    run.mkdir()
+    changed = {"controller.mixing.mode": [None, "residual"]}
+    (run / "run.json").write_text(json.dumps({"config": {"controller": {"mixing": {"w1": 0.5, "w2": 0.5}}},
+                                              "resumes": [{"changed": changed}]}))
+    with pytest.raises(ConfigError, match=r"controller\.mixing\.mode=linear .*allowed residual"):
+        check_mixer(cfg, run)
+    check_mixer(replace(cfg, controller=replace(cfg.controller, mixing=replace(cfg.controller.mixing,
+                                                                              mode="residual"))), run)
+    (run / "run.json").write_text(json.dumps({"config": {"controller": {"mixing": {"w1": 0.5, "w2": 0.5}}}}))
+    check_mixer(cfg, run)  # a record from before the key: the linear default
 
 
 @pytest.mark.skipif(not (SEED0 / "fictitious_play" / "r2.pt").exists(), reason="needs the committed paper run")

@@ -21,7 +21,7 @@ fictitious-play C1 without mixing; ``PAIRED`` lists the paired differences repor
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -29,12 +29,13 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from snakerl import make_env
-from snakerl.config import JAM_READINGS, Config, ConfigError, EnvConfig
+from snakerl.config import JAM_READINGS, Config, ConfigError, EnvConfig, MixingConfig
 from snakerl.env.task import FAILURE_NONE, TaskState, gait_window_steps, update_rules
 from snakerl.evaluation.metrics import (METRICS, paired_difference, pool_tests, r2_response, scenario_text, summarise,
                                         write_table)
 from snakerl.policies import build_controller, hold_r2_neutral
 from snakerl.training.checkpoint import write_text_atomic
+from snakerl.training.rundir import recorded_settings
 from snakerl.training.stages import FINAL_FILES, load_networks
 
 
@@ -176,9 +177,23 @@ def case_env(name: str, env_cfg: EnvConfig) -> EnvConfig:
 def controller_policy(name: str, cfg: Config, env_cfg: EnvConfig, stage_root: Path, stage_dir: Path | None = None):
     """The policy of controller ``name`` with its networks from ``stage_root/<its stage>`` (or ``stage_dir``)."""
     case = CONTROLLERS[name]
+    check_mixer(cfg, stage_root)
     controller = build_controller(replace(cfg.controller, name=case.kind), env_cfg)
     load_networks(controller, stage_dir or stage_root / case.stage, list(case.networks))
     return hold_r2_neutral(controller) if case.r2_neutral else controller.policy
+
+
+def check_mixer(cfg: Config, run: Path) -> None:
+    """The mixer has no weights, so a run's networks load whatever mixer they were trained with: refuse one
+    that differs from the run's record (older records, without a key, had its default)."""
+    recorded = recorded_settings(run)
+    if recorded is None:
+        return
+    for key, default in asdict(MixingConfig()).items():
+        trained, asked = recorded.get(f"controller.mixing.{key}", default), getattr(cfg.controller.mixing, key)
+        if trained != asked:
+            raise ConfigError(f"controller.mixing.{key}={asked} is invalid for run_dir={str(run)!r}: allowed "
+                              f"{trained}, the mixer it was trained with (its run.json)")
 
 
 def evaluate_one(cfg: Config, env_cfg: EnvConfig, run: Path, tests: int, seed: int,
@@ -215,6 +230,8 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path, names: tuple[st
     pooled) and ``r2_response_by_run``."""
     tests = cfg.tests or cfg.budget.eval_tests
     runs = run_dirs(run_dir)
+    for run in runs:  # before any test runs, so that a sweep with one mismatched run costs nothing
+        check_mixer(cfg, run)
     per_run = {str(r.relative_to(run_dir)) if r != run_dir else ".": evaluate_one(cfg, env_cfg, r, tests, cfg.seed,
                                                                                 names) for r in runs}
     rows = {run: {name: summarise(rec, seed=cfg.seed) for name, rec in records.items()}

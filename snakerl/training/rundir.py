@@ -58,6 +58,19 @@ def differences(recorded: dict, current: dict) -> dict[str, list]:
     return {k: [old.get(k), new.get(k)] for k in keys}
 
 
+def recorded_settings(run_dir: Path) -> dict | None:
+    """The flat settings ``run_dir`` was last trained with: run.json's first start with every forced resume's
+    changes applied in order; None where there is no run.json."""
+    path = Path(run_dir) / RUN_INFO
+    if not path.exists():
+        return None
+    info = json.loads(path.read_text())
+    flat = flatten(info["config"])
+    for resume in info.get("resumes", []):
+        flat |= {key: new for key, (_, new) in resume["changed"].items()}
+    return flat
+
+
 @contextlib.contextmanager
 def lock(run_dir: Path) -> Iterator[None]:
     """Exclusive use of ``run_dir`` for this process; ConfigError naming the holder's pid if another has it."""
