@@ -186,10 +186,10 @@ def _stack(trace: list[dict]) -> dict[str, np.ndarray]:
     return {k: np.stack([step[k] for step in trace], axis=1) for k in trace[0]}
 
 
-def _rollout(cfg: Config, env_cfg: EnvConfig, stage_dir: Path, tests: int) -> dict[str, np.ndarray]:
+def _rollout(cfg: Config, env_cfg: EnvConfig, run: Path, stage_dir: Path, tests: int) -> dict[str, np.ndarray]:
     from snakerl.evaluation.runner import controller_policy, run_tests
 
-    policy = controller_policy(OBSTACLE_AWARE, cfg, env_cfg, stage_dir, stage_dir=stage_dir)
+    policy = controller_policy(OBSTACLE_AWARE, cfg, env_cfg, run, stage_dir=stage_dir)
     rec = run_tests(env_cfg, policy, tests, cfg.budget.eval_max_steps, cfg.seed, traces=tests)
     return _stack(rec["trace"]) | {"dt": rec["dt"]}
 
@@ -216,7 +216,7 @@ def plot_navigation_paths(run: Path, cfg: Config, env_cfg: EnvConfig, out: Path,
     if not snapshots:
         return None
     tasks = first_tasks(env_cfg, tests, cfg.budget.eval_max_steps, cfg.seed)
-    rollouts = [_rollout(cfg, env_cfg, s, tests) for s in snapshots]
+    rollouts = [_rollout(cfg, env_cfg, run, s, tests) for s in snapshots]
     rewards = np.concatenate([r["reward"][..., 0][r["active"]] for r in rollouts])
     lo, hi = np.percentile(rewards, [2, 98]) if rewards.size else (0.0, 1.0)
     norm = plt.Normalize(lo, hi if hi > lo else lo + 1e-6)
@@ -314,7 +314,7 @@ def plot_event_actions(run: Path, cfg: Config, env_cfg: EnvConfig, out: Path, te
     stage_dir = stage_dir or run / "fictitious_play"
     if not ((stage_dir / "c1.pt").exists() and (stage_dir / "r2.pt").exists()):
         return None
-    roll = _rollout(cfg, env_cfg, stage_dir, tests)
+    roll = _rollout(cfg, env_cfg, run, stage_dir, tests)
     dt = float(roll["dt"])
     window, lead = max(2, int(round(WINDOW_S / dt))), int(round(LEAD_S / dt))
     windows = find_windows(roll, window, lead)
