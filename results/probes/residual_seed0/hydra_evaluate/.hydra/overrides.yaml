@@ -1,0 +1,6 @@
+- run_dir=results/residual/seed0
+- tests=50
+- seed=8200
+- env.num_threads=1
+- controller.mixing.mode=residual
+- out=results/probes/residual_seed0

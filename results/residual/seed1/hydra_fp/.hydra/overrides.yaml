@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=1
+- run_dir=results/residual/seed1
+- controller.mixing.mode=residual
+- env.num_threads=1
+- resume=force
