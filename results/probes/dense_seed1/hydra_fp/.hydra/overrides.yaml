@@ -1,0 +1,7 @@
+- stage=fictitious_play
+- seed=1
+- run_dir=results/probes/dense_seed1
+- env.obstacles.rows=5
+- env.obstacles.cols=6
+- env.num_threads=1
+- resume=force
