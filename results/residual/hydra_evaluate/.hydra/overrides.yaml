@@ -1,0 +1,5 @@
+- run_dir=results/residual
+- tests=100
+- seed=0
+- env.num_threads=2
+- controller.mixing.mode=residual

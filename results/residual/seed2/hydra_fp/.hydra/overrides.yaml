@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=2
+- run_dir=results/residual/seed2
+- controller.mixing.mode=residual
+- env.num_threads=1
+- resume=force
