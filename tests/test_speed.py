@@ -4,6 +4,7 @@ the pneumatics in numpy, C1's Normal/Categorical maths without distribution obje
 from __future__ import annotations
 
 
+import pytest
 import torch
 
 from snakerl.config import CPGConfig, PneumaticsConfig
@@ -94,3 +95,19 @@ def test_mujoco_timers_splits_the_physics_step():
     timers = result["timers"]
     assert timers["step"]["share"] == 1.0 and 0 < timers["constraint"]["share"] < 1
     assert timers["forward"]["us_per_step"] <= timers["step"]["us_per_step"]
+
+
+def test_step_breakdown_times_every_stage():
+    import json
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "experiments/step_breakdown.py", "--num-envs", "2", "--steps", "3",
+                           "--draws", "20"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    ms = result["ms_per_step"]["2"]
+    stages = ("physics", "window", "observe", "to_tensordict", "rest_of_step", "step_mdp", "envbase_wrapper")
+    assert all(ms[k] > 0 for k in stages)
+    assert sum(ms[k] for k in stages) == pytest.approx(ms["total"], abs=0.01)
+    assert 0 < ms["physics_share"] < 1 and isinstance(result["coupling_product_bit_mismatches"], int)
