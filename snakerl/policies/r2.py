@@ -44,8 +44,9 @@ def make_r2(n_links: int, hidden: int, layers: int, init_std: float, mirror: boo
 
 
 class NeutralR2(TensorDictModuleBase):
-    """R2 held at u2 = 0.5 (raw action 0) on every step: the ablation that keeps the mixer, and so its damping
-    of C1 on triggered steps, but removes whatever R2 learned."""
+    """R2 held at u2 = 0.5 (raw action 0) on every step: the ablation that keeps the mixer (the linear mixer's
+    damping of C1 on triggered steps included; with the residual mixer this is C1 alone) but removes whatever R2
+    learned."""
 
     in_keys = ["c1_action"]
     out_keys = ["r2_action"]
