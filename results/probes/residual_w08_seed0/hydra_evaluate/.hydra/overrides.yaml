@@ -1,0 +1,7 @@
+- run_dir=results/probes/residual_w08_seed0
+- tests=50
+- seed=8200
+- env.num_threads=1
+- controller.mixing.mode=residual
+- controller.mixing.w1=0.2
+- controller.mixing.w2=0.8
