@@ -1,0 +1,6 @@
+- run_dir=results/residual
+- tests=50
+- seed=8200
+- env.num_threads=2
+- controller.mixing.mode=residual
+- out=results/residual/r2_features
