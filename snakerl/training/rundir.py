@@ -58,13 +58,25 @@ def differences(recorded: dict, current: dict) -> dict[str, list]:
     return {k: [old.get(k), new.get(k)] for k in keys}
 
 
+def read_record(path: Path) -> dict:
+    """A run.json: its ``config`` (the first start's settings) and ``resumes``; ConfigError if it is not one."""
+    try:
+        info = json.loads(path.read_text())
+        if not isinstance(info["config"], dict):
+            raise TypeError
+    except (ValueError, KeyError, TypeError):
+        raise ConfigError(f"{path} is not a run record of snakerl; allowed a run_dir whose run.json holds the "
+                          "settings it was started with (or a new run_dir)") from None
+    return info
+
+
 def recorded_settings(run_dir: Path) -> dict | None:
     """The flat settings ``run_dir`` was last trained with: run.json's first start with every forced resume's
     changes applied in order; None where there is no run.json."""
     path = Path(run_dir) / RUN_INFO
     if not path.exists():
         return None
-    info = json.loads(path.read_text())
+    info = read_record(path)
     flat = flatten(info["config"])
     for resume in info.get("resumes", []):
         flat |= {key: new for key, (_, new) in resume["changed"].items()}
@@ -97,13 +109,8 @@ def check_settings(run_dir: Path, current: dict, force: bool) -> None:
     if not path.exists():
         write_text_atomic(json.dumps({"config": current, "resumes": []}, indent=2) + "\n", path)
         return
-    try:
-        info = json.loads(path.read_text())
-        recorded = info["config"]
-    except (ValueError, KeyError, TypeError):
-        raise ConfigError(f"{path} is not a run record of snakerl; allowed a run_dir whose run.json holds the "
-                          "settings it was started with (or a new run_dir)") from None
-    diff = differences(recorded, current)
+    info = read_record(path)
+    diff = differences(info["config"], current)
     if not diff:
         return
     if not force:
