@@ -29,7 +29,7 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from snakerl import make_env
-from snakerl.config import JAM_READINGS, Config, ConfigError, EnvConfig, MixingConfig
+from snakerl.config import JAM_READINGS, Config, ConfigError, EnvConfig, EventConfig, MixingConfig
 from snakerl.env.task import FAILURE_NONE, TaskState, gait_window_steps, update_rules
 from snakerl.evaluation.metrics import (METRICS, paired_difference, pool_tests, r2_response, scenario_text, summarise,
                                         write_table)
@@ -177,23 +177,28 @@ def case_env(name: str, env_cfg: EnvConfig) -> EnvConfig:
 def controller_policy(name: str, cfg: Config, env_cfg: EnvConfig, stage_root: Path, stage_dir: Path | None = None):
     """The policy of controller ``name`` with its networks from ``stage_root/<its stage>`` (or ``stage_dir``)."""
     case = CONTROLLERS[name]
-    check_mixer(cfg, stage_root)
+    check_trained_settings(cfg, env_cfg, stage_root)
     controller = build_controller(replace(cfg.controller, name=case.kind), env_cfg)
     load_networks(controller, stage_dir or stage_root / case.stage, list(case.networks))
     return hold_r2_neutral(controller) if case.r2_neutral else controller.policy
 
 
-def check_mixer(cfg: Config, run: Path) -> None:
-    """The mixer has no weights, so a run's networks load whatever mixer they were trained with: refuse one
-    that differs from the run's record (older records, without a key, had its default)."""
+def check_trained_settings(cfg: Config, env_cfg: EnvConfig, run: Path) -> None:
+    """The mixer and R2's event trigger have no weights, so a run's networks load under whatever mixer and
+    detection distance the command line gives: refuse any that differ from the run's record (older records,
+    without a key, had its default). The trigger is read from the training scenario, where R2 learned."""
     recorded = recorded_settings(run)
     if recorded is None:
         return
-    for key, default in asdict(MixingConfig()).items():
-        trained, asked = recorded.get(f"controller.mixing.{key}", default), getattr(cfg.controller.mixing, key)
+    checks = {f"controller.mixing.{key}": (f"controller.mixing.{key}", default, getattr(cfg.controller.mixing, key))
+              for key, default in asdict(MixingConfig()).items()}  # field: (recorded key, default, asked)
+    checks["env.event.detection_distance"] = ("env.train.event.detection_distance", EventConfig().detection_distance,
+                                              env_cfg.event.detection_distance)
+    for field, (key, default, asked) in checks.items():
+        trained = recorded.get(key, default)
         if trained != asked:
-            raise ConfigError(f"controller.mixing.{key}={asked} is invalid for run_dir={str(run)!r}: allowed "
-                              f"{trained}, the mixer it was trained with (its run.json)")
+            raise ConfigError(f"{field}={asked} is invalid for run_dir={str(run)!r}: allowed {trained}, the "
+                              "setting it was trained with (its run.json)")
 
 
 def evaluate_one(cfg: Config, env_cfg: EnvConfig, run: Path, tests: int, seed: int,
@@ -231,7 +236,7 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path, names: tuple[st
     tests = cfg.tests or cfg.budget.eval_tests
     runs = run_dirs(run_dir)
     for run in runs:  # before any test runs, so that a sweep with one mismatched run costs nothing
-        check_mixer(cfg, run)
+        check_trained_settings(cfg, env_cfg, run)
     per_run = {str(r.relative_to(run_dir)) if r != run_dir else ".": evaluate_one(cfg, env_cfg, r, tests, cfg.seed,
                                                                                 names) for r in runs}
     rows = {run: {name: summarise(rec, seed=cfg.seed) for name, rec in records.items()}
