@@ -22,21 +22,36 @@ def matsuoka_window(state: np.ndarray, u_e: np.ndarray, kf: np.ndarray, coupling
 
     The env's hot path: on a few dozen snakes, numpy's per-operation cost is a fraction of torch's (the
     TorchScript version of this loop took 0.6 ms per 32-snake window, this one about a third of that). The
-    operations and their order are those of the torch version, and ``y @ coupling`` is still torch's product (on
-    views of the same memory layout: numpy's summation order differs in the last bit), so the result is bit for
-    bit the same (``tests/test_speed.py`` checks it against the torch version).
+    operations and their order are those of the torch version, and ``y @ coupling`` is still torch's product (after the
+    first step one ``torch.mm`` on the rows of a contiguous buffer, what ``matmul`` folds such a batch into;
+    numpy's summation order differs in the last bit), so the result is bit for bit the same (``tests/test_speed.py`` checks it
+    against the torch version). Every update goes into preallocated buffers.
     """
     u = np.stack((u_e, 1.0 - u_e), axis=-2)
     kf = kf[..., None]
     gain_r = (1.0 / (kf * tau_r)) * dt  # torch evaluates ``dt / t`` as reciprocal(t) * dt
     gain_a = (1.0 / (kf * tau_a)) * dt
-    x, y = state[..., :2, :], state[..., 2:, :]
-    psi = np.empty((*u_e.shape[:-1], steps, u_e.shape[-1]))
+    n = u_e.shape[-1]
+    x, y = state[..., :2, :].copy(), state[..., 2:, :].copy()  # C-contiguous copies, updated in place below
+    inhibition = np.empty_like(y)
+    y_rows, inhibition_rows = torch.from_numpy(y.reshape(-1, n)), torch.from_numpy(inhibition.reshape(-1, n))
+    dx, term = np.empty_like(x), np.empty_like(x)
+    psi = np.empty((*u_e.shape[:-1], steps, n))
     z = np.maximum(x, 0.0)
-    for k in range(steps):
-        inhibition = torch.from_numpy(y).matmul(coupling).numpy()
-        x, y = x + gain_r * (u - x - a * z[..., ::-1, :] - b * y - inhibition), y + gain_a * (z - y)
-        z = np.maximum(x, 0.0)
+    for k in range(steps):  # the same operations in the same order as the torch version, into buffers
+        if k == 0:  # on the state's strided view, as the torch version does: MKL's bits differ from the copy's
+            inhibition[...] = torch.from_numpy(state[..., 2:, :]).matmul(coupling).numpy()
+        else:
+            torch.mm(y_rows, coupling, out=inhibition_rows)
+        np.subtract(u, x, out=dx)
+        np.subtract(dx, np.multiply(a, z[..., ::-1, :], out=term), out=dx)
+        np.subtract(dx, np.multiply(b, y, out=term), out=dx)
+        np.subtract(dx, inhibition, out=dx)
+        np.multiply(gain_r, dx, out=dx)
+        np.multiply(gain_a, np.subtract(z, y, out=term), out=term)
+        np.add(y, term, out=y)
+        np.add(x, dx, out=x)
+        np.maximum(x, 0.0, out=z)
         np.subtract(z[..., 0, :], z[..., 1, :], out=psi[..., k, :])
     return np.concatenate((x, y), axis=-2), psi
 

@@ -244,9 +244,9 @@ class SnakeEnv(EnvBase):
         """
         k = self.cfg.substeps
         act = action.detach().to(torch.float64).numpy()
-        if self.cfg.actuation == "cpg":
-            u_e = np.clip(act[:, : self.n], 0.0, 1.0)
-            kf = np.clip(act[:, self.n:], self.cfg.cpg.kf_min, self.cfg.cpg.kf_max)
+        if self.cfg.actuation == "cpg":  # np.minimum/maximum: np.clip's Python wrapper costs more than the maths
+            u_e = np.minimum(np.maximum(act[:, : self.n], 0.0), 1.0)
+            kf = np.minimum(np.maximum(act[:, self.n:], self.cfg.cpg.kf_min), self.cfg.cpg.kf_max)
             state, psi = self.cpg.rollout_numpy(self._cpg, u_e, kf, k, self.cfg.physics_dt)
             self._cpg[...] = state
             command = self.cfg.cpg.output_gain * psi
@@ -254,7 +254,7 @@ class SnakeEnv(EnvBase):
         else:
             u_e = np.full((self.num_envs, self.n), 0.5)
             kf = np.full((self.num_envs, 1), np.nan)
-            command = np.broadcast_to(np.clip(act, -1.0, 1.0)[:, None, :], (self.num_envs, k, self.n))
+            command = np.broadcast_to(np.minimum(np.maximum(act, -1.0), 1.0)[:, None, :], (self.num_envs, k, self.n))
             psi_end = np.zeros((self.num_envs, self.n))
         pressure, torque = self.pneumatics.rollout_numpy(self._pressure, command, self.torch_rng)
         self._pressure[...] = pressure
@@ -262,7 +262,7 @@ class SnakeEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action")
-        if not torch.isfinite(action).all():
+        if not np.isfinite(action.detach().numpy()).all():  # numpy's check costs a tenth of torch's here
             raise ValueError("action contains NaN or inf: every entry must be finite")
         if "c1_feedback" in tensordict.keys():
             self.feedback[:] = tensordict.get("c1_feedback").detach().numpy()  # in place: EnvBase's setattr is slow

@@ -40,12 +40,12 @@ class Pneumatics:
         """``rollout`` on float64 numpy arrays, the env's hot path (numpy's per-operation cost is a fraction of
         torch's on a few dozen snakes). The noise is still drawn by torch from ``generator`` and tanh is still
         torch's, so the torques are bit for bit those of the all-torch version."""
-        command = np.clip(command, -1.0, 1.0)
+        command = np.minimum(np.maximum(command, -1.0), 1.0)  # np.clip's wrapper costs more
         target = np.stack((np.maximum(command, 0.0), np.maximum(-command, 0.0)), axis=-2)  # [..., K, 2, n]
         noise = self.cfg.noise_std * torch.randn(target.shape, generator=generator, dtype=torch.float64).numpy()
         observed = np.empty_like(target)
         for k in range(target.shape[-3]):
             pressure = pressure + self.alpha * (target[..., k, :, :] - pressure)
             np.add(pressure, noise[..., k, :, :], out=observed[..., k, :, :])
-        bend = torch.tanh(torch.from_numpy(self.cfg.saturation * np.clip(observed, 0.0, 1.0))).numpy() / self.norm
+        bend = torch.tanh(torch.from_numpy(self.cfg.saturation * np.minimum(np.maximum(observed, 0.0), 1.0))).numpy() / self.norm
         return pressure, self.cfg.max_torque * (bend[..., 0, :] - bend[..., 1, :])
