@@ -1,0 +1,5 @@
+- run_dir=results/probes/trigger_d03_seed1
+- tests=50
+- seed=8200
+- env.num_threads=1
+- env.event.detection_distance=0.03

@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=1
+- run_dir=results/probes/trigger_d03_seed1
+- env.event.detection_distance=0.03
+- env.num_threads=1
+- resume=force
