@@ -10,7 +10,9 @@ meets ``tests`` seeded test tasks (acting deterministically, as in evaluation); 
 still-running test, each link's u2 - 0.5 is fitted to: a constant, sin(bearing of the nearest post), the
 contact vector tanh(f / contact_scale) of every body (both components), and the curvatures kappa (in units of
 10 / m). ``r2_features.json`` / ``r2_features.md`` give, per run and link, the variance of u2 (``std``), the
-share of it the whole fit explains (R^2) and the share each group explains alone.
+share of it the whole fit explains (R^2) and the share each group explains alone. ``trigger`` counts when R2
+acts at all: of the still-running steps, those triggered, and of these the ones with a contact anywhere on the
+body (|f| > 0, which fires whatever the detection distance D) and the ones the distance alone fired.
 """
 
 from __future__ import annotations
@@ -43,6 +45,15 @@ def triggered_samples(trace: list[dict], contact_scale: float) -> dict[str, np.n
             "bearing": np.sin(bearing),
             "contact": np.tanh(take("contact_force") / contact_scale),
             "curvature": take("curvature") / KAPPA_UNIT}
+
+
+def trigger_counts(trace: list[dict]) -> dict[str, int]:
+    """Still-running steps of a ``run_tests`` trace, how many were triggered, and why (a contact or D alone)."""
+    active = np.concatenate([step["active"] for step in trace])
+    event = np.concatenate([step["event"].reshape(-1) > 0.5 for step in trace]) & active
+    contact = np.concatenate([np.abs(step["contact_force"]).sum(axis=1) > 0 for step in trace]) & event
+    return {"active": int(active.sum()), "triggered": int(event.sum()), "with_contact": int(contact.sum()),
+            "distance_only": int((event & ~contact).sum())}
 
 
 def explained(x: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
@@ -79,7 +90,8 @@ def main(cfg, raw):
         record = run_tests(env_cfg, controller_policy(CONTROLLER, cfg, env_cfg, run), tests,
                            cfg.budget.eval_max_steps, cfg.seed, traces=tests)
         name = str(run.relative_to(run_dir)) if run != run_dir else "."
-        result["runs"][name] = fit_run(triggered_samples(record["trace"], env_cfg.contact_scale))
+        result["runs"][name] = fit_run(triggered_samples(record["trace"], env_cfg.contact_scale)) | {
+            "trigger": trigger_counts(record["trace"])}
     out = output_dir("out", cfg.out) if cfg.out else run_dir
     write_text_atomic(json.dumps(result, indent=2), out / "r2_features.json")
     lines = [f"What R2's u2 - 0.5 follows on triggered steps, {tests} test tasks, seed {cfg.seed} "
@@ -91,6 +103,13 @@ def main(cfg, raw):
             alone = d["r2_alone"]
             lines.append(f"| {name} | {link} | {block['steps']} | {d['std']:.3f} | {d['r2_all']:.2f} | "
                          f"{alone['bearing']:.2f} | {alone['contact']:.2f} | {alone['curvature']:.2f} |")
+    lines += ["", f"When R2 acts (detection distance D = {env_cfg.event.detection_distance} m): still-running steps, "
+              "triggered steps, and of these the ones with a contact on the body or fired by D alone", "",
+              "| run | running steps | triggered | with a contact | by D alone |", "|---|---|---|---|---|"]
+    for name, block in result["runs"].items():
+        t = block["trigger"]
+        lines.append(f"| {name} | {t['active']} | {t['triggered']} ({t['triggered'] / max(t['active'], 1):.0%}) | "
+                     f"{t['with_contact']} | {t['distance_only']} |")
     write_text_atomic("\n".join(lines) + "\n", out / "r2_features.md")
     print((out / "r2_features.md").read_text())
 

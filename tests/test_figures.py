@@ -268,4 +268,6 @@ def test_r2_features_finds_the_signal_u2_follows(smoke_pipeline, tmp_path):
                 "tests=2", "budget.eval_max_steps=30", f"hydra.run.dir={tmp_path / 'hydra'}", timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     block = json.loads((out / "r2_features.json").read_text())["runs"]["."]
-    assert (out / "r2_features.md").read_text().count("\n| ") == len(block["links"]) + 1
+    assert (out / "r2_features.md").read_text().count("\n| ") == len(block["links"]) + 1 + 2
+    t = block["trigger"]
+    assert t["triggered"] == t["with_contact"] + t["distance_only"] == block["steps"] <= t["active"]
