@@ -249,6 +249,29 @@ def test_compare_runs_seeds_prints_each_controllers_success_per_seed(tmp_path):
     assert "| vanilla_ppo | 0.90 | 0.70 | 0.100 |" in done.stdout
 
 
+def test_reward_terms_splits_each_term_by_contact(smoke_pipeline, tmp_path):
+    """The summary averages each term over all steps and over the contact steps alone; on the smoke run the
+    script's terms add up to the reward with the configured weights (all 1)."""
+    from experiments.reward_terms import summarise_terms
+
+    steps = {"r_att": np.array([1.0, 3.0, -1.0]), "r_rep": np.array([0.0, -2.0, 0.0]),
+             "r_goal": np.zeros(3), "reward": np.array([1.0, 1.0, -1.0])}
+    summary = summarise_terms(steps, np.array([False, True, True]))
+    assert summary["contact_share"] == 2 / 3 and summary["all"]["r_att"]["mean"] == 1.0
+    assert summary["contact"]["r_rep"] == {"mean": -1.0, "mean_abs": 1.0}
+    assert summary["contact"]["r_att"]["mean_abs"] == 2.0
+
+    out = tmp_path / "terms"
+    done = _run(sys.executable, "experiments/reward_terms.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
+                "tests=2", "budget.eval_max_steps=20", f"hydra.run.dir={tmp_path / 'hydra'}", timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    result = json.loads((out / "reward_terms.json").read_text())
+    assert result["steps"] == 40
+    whole = result["all"]
+    assert np.isclose(whole["r_att"]["mean"] + whole["r_rep"]["mean"] + whole["r_goal"]["mean"],
+                      whole["reward"]["mean"], atol=1e-6)
+
+
 def test_r2_features_finds_the_signal_u2_follows(smoke_pipeline, tmp_path):
     """On synthetic samples the fit gives the whole variance to the group u2 was made from; on the smoke run
     the script writes a row per link of every run it finds."""
