@@ -21,8 +21,7 @@ from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from snakerl.cli import entry, output_dir, scenario_envs  # noqa: E402
-from snakerl.config import ConfigError  # noqa: E402
+from snakerl.cli import entry, pair_run_and_out, scenario_envs  # noqa: E402
 from snakerl.evaluation.metrics import paired_difference, summarise  # noqa: E402
 from snakerl.evaluation.runner import controller_policy, run_tests  # noqa: E402
 from snakerl.training.checkpoint import write_text_atomic  # noqa: E402
@@ -62,12 +61,7 @@ for _source in ("contact", "bearing"):
 
 @entry
 def main(cfg, raw):
-    run = Path(cfg.run_dir or "")
-    if not (run / "fictitious_play").is_dir():
-        raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed a run directory with a fictitious_play stage")
-    if not cfg.out:
-        raise ConfigError("out=None is invalid: allowed a directory for the headroom table")
-    out = output_dir("out", cfg.out)
+    run, out = pair_run_and_out(cfg, "headroom table")
     env_cfg = scenario_envs()["test"]
     learned = controller_policy("obstacle_aware_ppoc_cpg", cfg, env_cfg, run)
     neutral = controller_policy("obstacle_aware_r2_neutral", cfg, env_cfg, run)

@@ -23,8 +23,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from snakerl import make_env  # noqa: E402
-from snakerl.cli import entry, output_dir, scenario_envs  # noqa: E402
-from snakerl.config import ConfigError  # noqa: E402
+from snakerl.cli import entry, pair_run_and_out, scenario_envs  # noqa: E402
 from snakerl.evaluation.runner import controller_policy  # noqa: E402
 from snakerl.training.checkpoint import write_text_atomic  # noqa: E402
 
@@ -42,12 +41,7 @@ def summarise_terms(steps: dict[str, np.ndarray], contact: np.ndarray) -> dict:
 
 @entry
 def main(cfg, raw):
-    run = Path(cfg.run_dir or "")
-    if not (run / "fictitious_play").is_dir():
-        raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed a run directory with a fictitious_play stage")
-    if not cfg.out:
-        raise ConfigError("out=None is invalid: allowed a directory for the reward-terms table")
-    out = output_dir("out", cfg.out)
+    run, out = pair_run_and_out(cfg, "reward-terms table")
     env_cfg = scenario_envs()["train"]
     policy = controller_policy("obstacle_aware_ppoc_cpg", cfg, env_cfg, run)
     env = make_env(env_cfg, num_envs=cfg.tests or 32, seed=cfg.seed)

@@ -141,6 +141,16 @@ def output_dir(name: str, value: str) -> Path:
     return Path(value)
 
 
+def pair_run_and_out(cfg: Config, table: str) -> tuple[Path, Path]:
+    """``run_dir`` checked to hold a fictitious_play stage and ``out`` created for ``table``, before any work."""
+    run = Path(cfg.run_dir or "")
+    if not (run / "fictitious_play").is_dir():
+        raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed a run directory with a fictitious_play stage")
+    if not cfg.out:
+        raise ConfigError(f"out=None is invalid: allowed a directory for the {table}")
+    return run, output_dir("out", cfg.out)
+
+
 def ensure_dir(name: str, directory: str, value: str) -> None:
     try:
         Path(directory).mkdir(parents=True, exist_ok=True)
