@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/krep_seed0
+- env.reward.k_rep=1.8e-5
+- env.num_threads=1
+- resume=force
