@@ -249,6 +249,30 @@ def test_compare_runs_seeds_prints_each_controllers_success_per_seed(tmp_path):
     assert "| vanilla_ppo | 0.90 | 0.70 | 0.100 |" in done.stdout
 
 
+def test_contact_exposure_counts_running_steps_only(smoke_pipeline, tmp_path):
+    """Shares count only the still-running steps (a head contact is f's first two components); the head speed
+    comes from consecutive positions; on the smoke run every paper row of the run gets a line."""
+    from experiments.contact_exposure import exposure
+
+    def step(active, force, x):
+        return {"active": np.array(active), "contact_force": np.array(force, dtype=float),
+                "head_position": np.array([[x, 0.0], [0.0, 0.0]])}
+    head, body, none = [1.0] + [0.0] * 9, [0.0] * 4 + [2.0] + [0.0] * 5, [0.0] * 10
+    trace = [step([True, True], [head, none], 0.0), step([True, False], [body, head], 0.1),
+             step([True, False], [none, head], 0.3)]
+    d = exposure(trace, dt=0.1)
+    assert d["running_steps"] == 4 and d["head_contact_share"] == 0.25 and d["body_contact_share"] == 0.5
+    assert np.isclose(d["head_speed"], 1.5)  # 0.1 and 0.2 m in two running steps of 0.1 s
+
+    out = tmp_path / "exposure"
+    done = _run(sys.executable, "experiments/contact_exposure.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
+                "tests=2", "budget.eval_max_steps=20", f"hydra.run.dir={tmp_path / 'hydra'}", timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    rows = json.loads((out / "contact_exposure.json").read_text())["runs"]["."]
+    assert set(rows) == {"obstacle_aware_ppoc_cpg", "obstacle_free_ppoc_cpg", "vanilla_ppo"}
+    assert all(0 <= r["head_contact_share"] <= r["body_contact_share"] <= 1 for r in rows.values())
+
+
 def test_reward_terms_splits_each_term_by_contact(smoke_pipeline, tmp_path):
     """The summary averages each term over all steps and over the contact steps alone; on the smoke run the
     script's terms add up to the reward with the configured weights (all 1)."""
