@@ -1,0 +1,9 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/curriculum_seed0
+- env.obstacles.rows=5
+- env.obstacles.cols=6
+- algo.fp.max_rounds=4
+- algo.fp.epsilon=0
+- env.num_threads=1
+- resume=force
