@@ -12,7 +12,6 @@ and ``contact_exposure.md`` to ``out``.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -20,11 +19,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from snakerl.cli import entry, output_dir, scenario_envs  # noqa: E402
+from snakerl.cli import entry, output_dir, scenario_envs, write_report  # noqa: E402
 from snakerl.config import ConfigError  # noqa: E402
 from snakerl.evaluation.runner import CONTROLLERS, PAPER_ROWS, case_env, controller_policy, run_dirs, run_tests  # noqa: E402,E501
 from snakerl.training.stages import FINAL_FILES  # noqa: E402
-from snakerl.training.checkpoint import write_text_atomic  # noqa: E402
 
 
 def exposure(trace: list[dict], dt: float) -> dict:
@@ -63,7 +61,6 @@ def main(cfg, raw):
                                cfg.seed, traces=tests)
             result["runs"][name][row] = exposure(record["trace"], env.control_dt) | {
                 "jam_ratio": float(record["jam_time_s"].sum() / max(record["duration_s"].sum(), 1e-9))}
-    write_text_atomic(json.dumps(result, indent=2), out / "contact_exposure.json")
     lines = [f"Contact exposure on {tests} test tasks, seed {cfg.seed} (experiments/contact_exposure.py): shares of the "
              "running steps", "", "| run | controller | running steps | head contact | any contact | head speed (m/s) | "
              "jam ratio |", "|---|---|---|---|---|---|---|"]
@@ -71,8 +68,7 @@ def main(cfg, raw):
         for row, d in rows.items():
             lines.append(f"| {name} | {row} | {d['running_steps']} | {d['head_contact_share']:.3f} | "
                          f"{d['body_contact_share']:.3f} | {d['head_speed']:.3f} | {d['jam_ratio']:.3f} |")
-    write_text_atomic("\n".join(lines) + "\n", out / "contact_exposure.md")
-    print((out / "contact_exposure.md").read_text())
+    write_report(out, "contact_exposure", result, lines)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,6 @@ bootstrap interval and the paired differences V^i - V^{i-1} and fictitious play 
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -32,11 +31,10 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from snakerl import make_env  # noqa: E402
-from snakerl.cli import entry, output_dir, scenario_envs  # noqa: E402
+from snakerl.cli import entry, output_dir, scenario_envs, write_report  # noqa: E402
 from snakerl.evaluation.metrics import BOOTSTRAP  # noqa: E402
 from snakerl.evaluation.plots import snapshot_dirs  # noqa: E402
 from snakerl.evaluation.runner import controller_policy, run_dirs  # noqa: E402
-from snakerl.training.checkpoint import write_text_atomic  # noqa: E402
 
 MODES = {"deterministic": ExplorationType.DETERMINISTIC, "sampling": ExplorationType.RANDOM}
 SINGLE_PLAYERS = {"single_player": "single_player_ppoc_cpg", "single_player_damped": "single_player_damped"}
@@ -103,7 +101,6 @@ def main(cfg, raw):
               "runs": {str(r.relative_to(run_dir)) if r != run_dir else ".": measure_run(cfg, env_cfg, r, tests)
                        for r in runs}}
     out = output_dir("out", cfg.out) if cfg.out else run_dir
-    write_text_atomic(json.dumps(result, indent=2), out / "phase_values.json")
     lines = [f"V on {tests} fixed seeded training-field episodes, seed {cfg.seed} (experiments/phase_values.py): "
              "mean [95% bootstrap interval]", "",
              "| run | acting | compared | V(s0) difference | episode reward difference |", "|---|---|---|---|---|"]
@@ -111,8 +108,7 @@ def main(cfg, raw):
         for mode, block in modes.items():
             for label, d in block["differences"].items():
                 lines.append(f"| {run} | {mode} | {label} | {_cell(d['v_s0'])} | {_cell(d['episode_reward'])} |")
-    write_text_atomic("\n".join(lines) + "\n", out / "phase_values.md")
-    print((out / "phase_values.md").read_text())
+    write_report(out, "phase_values", result, lines)
 
 
 if __name__ == "__main__":

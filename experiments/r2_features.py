@@ -17,7 +17,6 @@ body (|f| > 0, which fires whatever the detection distance D) and the ones the d
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -25,9 +24,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from snakerl.cli import entry, output_dir, scenario_envs  # noqa: E402
+from snakerl.cli import entry, output_dir, scenario_envs, write_report  # noqa: E402
 from snakerl.evaluation.runner import controller_policy, run_dirs, run_tests  # noqa: E402
-from snakerl.training.checkpoint import write_text_atomic  # noqa: E402
 
 CONTROLLER = "obstacle_aware_ppoc_cpg"
 KAPPA_UNIT = 10.0
@@ -93,7 +91,6 @@ def main(cfg, raw):
         result["runs"][name] = fit_run(triggered_samples(record["trace"], env_cfg.contact_scale)) | {
             "trigger": trigger_counts(record["trace"])}
     out = output_dir("out", cfg.out) if cfg.out else run_dir
-    write_text_atomic(json.dumps(result, indent=2), out / "r2_features.json")
     lines = [f"What R2's u2 - 0.5 follows on triggered steps, {tests} test tasks, seed {cfg.seed} "
              "(experiments/r2_features.py): share of its variance explained", "",
              "| run | link | steps | std of u2 | whole fit | post's side alone | contacts alone | curvatures alone |",
@@ -110,8 +107,7 @@ def main(cfg, raw):
         t = block["trigger"]
         lines.append(f"| {name} | {t['active']} | {t['triggered']} ({t['triggered'] / max(t['active'], 1):.0%}) | "
                      f"{t['with_contact']} | {t['distance_only']} |")
-    write_text_atomic("\n".join(lines) + "\n", out / "r2_features.md")
-    print((out / "r2_features.md").read_text())
+    write_report(out, "r2_features", result, lines)
 
 
 if __name__ == "__main__":

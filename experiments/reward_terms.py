@@ -12,7 +12,6 @@ magnitude below the attractive field, R2's reward carries no contact signal beyo
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -23,9 +22,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from snakerl import make_env  # noqa: E402
-from snakerl.cli import entry, pair_run_and_out, scenario_envs  # noqa: E402
+from snakerl.cli import entry, pair_run_and_out, scenario_envs, write_report  # noqa: E402
 from snakerl.evaluation.runner import controller_policy  # noqa: E402
-from snakerl.training.checkpoint import write_text_atomic  # noqa: E402
 
 TERMS = ("r_att", "r_rep", "r_goal", "reward")
 
@@ -59,7 +57,6 @@ def main(cfg, raw):
     result = summarise_terms({k: np.concatenate(v) for k, v in steps.items()}, np.concatenate(contact))
     result |= {"run_dir": str(run), "k_rep": env_cfg.reward.k_rep, "k_att": env_cfg.reward.k_att,
                "snakes": cfg.tests or 32, "seed": cfg.seed}
-    write_text_atomic(json.dumps(result, indent=2), out / "reward_terms.json")
     lines = [f"Reward terms per step, {run} (k_rep {env_cfg.reward.k_rep:g}), {result['snakes']} snakes x "
              f"{cfg.budget.eval_max_steps} steps of the training field, seed {cfg.seed}; contact on "
              f"{result['contact_share']:.0%} of the steps (experiments/reward_terms.py)", "",
@@ -68,8 +65,7 @@ def main(cfg, raw):
         if result[name]:
             lines.append(f"| {name} | " + " | ".join(f"{result[name][k]['mean']:.4g} / {result[name][k]['mean_abs']:.4g}"
                                                       for k in TERMS) + " |")
-    write_text_atomic("\n".join(lines) + "\n", out / "reward_terms.md")
-    print((out / "reward_terms.md").read_text())
+    write_report(out, "reward_terms", result, lines)
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ with one line and exit code 1.
 from __future__ import annotations
 
 import functools
+import json
 import os
 import re
 import sys
@@ -23,6 +24,7 @@ from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
 from snakerl.config import Config, ConfigError, to_object
+from snakerl.training.checkpoint import write_text_atomic
 from snakerl.training.loop import RunStopped
 
 CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "configs")
@@ -149,6 +151,14 @@ def pair_run_and_out(cfg: Config, table: str) -> tuple[Path, Path]:
     if not cfg.out:
         raise ConfigError(f"out=None is invalid: allowed a directory for the {table}")
     return run, output_dir("out", cfg.out)
+
+
+def write_report(out: Path, stem: str, result: dict, lines: list[str]) -> None:
+    """A diagnostic's result as ``stem.json`` and its table ``lines`` as ``stem.md`` in ``out`` (both atomic),
+    and the table on stdout."""
+    write_text_atomic(json.dumps(result, indent=2), out / f"{stem}.json")
+    write_text_atomic("\n".join(lines) + "\n", out / f"{stem}.md")
+    print((out / f"{stem}.md").read_text())
 
 
 def ensure_dir(name: str, directory: str, value: str) -> None:
