@@ -21,7 +21,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from snakerl.cli import entry, output_dir, scenario_envs, write_report  # noqa: E402
 from snakerl.config import ConfigError  # noqa: E402
-from snakerl.evaluation.runner import CONTROLLERS, PAPER_ROWS, case_env, controller_policy, run_dirs, run_tests  # noqa: E402,E501
+from snakerl.evaluation.runner import (CONTROLLERS, PAPER_ROWS, case_env, controller_policy, run_dirs,  # noqa: E402
+                                       run_tests)
 from snakerl.training.stages import FINAL_FILES  # noqa: E402
 
 

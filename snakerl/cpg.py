@@ -22,10 +22,10 @@ def matsuoka_window(state: np.ndarray, u_e: np.ndarray, kf: np.ndarray, coupling
 
     The env's hot path: on a few dozen snakes, numpy's per-operation cost is a fraction of torch's (the
     TorchScript version of this loop took 0.6 ms per 32-snake window, this one about a third of that). The
-    operations and their order are those of the torch version, and ``y @ coupling`` is still torch's product (after the
-    first step one ``torch.mm`` on the rows of a contiguous buffer, what ``matmul`` folds such a batch into;
-    numpy's summation order differs in the last bit), so the result is bit for bit the same (``tests/test_speed.py`` checks it
-    against the torch version). Every update goes into preallocated buffers.
+    operations and their order are those of the torch version, and ``y @ coupling`` is still torch's product
+    (after the first step one ``torch.mm`` on the rows of a contiguous buffer, what ``matmul`` folds such a batch
+    into; numpy's summation order differs in the last bit), so the result is bit for bit the same
+    (``tests/test_speed.py`` checks it against the torch version). Every update goes into preallocated buffers.
     """
     u = np.stack((u_e, 1.0 - u_e), axis=-2)
     kf = kf[..., None]
@@ -39,7 +39,7 @@ def matsuoka_window(state: np.ndarray, u_e: np.ndarray, kf: np.ndarray, coupling
     psi = np.empty((*u_e.shape[:-1], steps, n))
     z = np.maximum(x, 0.0)
     for k in range(steps):  # the same operations in the same order as the torch version, into buffers
-        if k == 0:  # on the state's strided view, as the torch version does: MKL's bits differ from the copy's
+        if k == 0:  # on the state's strided view, as the torch version does (MKL's bits differ from the copy's)
             inhibition[...] = torch.from_numpy(state[..., 2:, :]).matmul(coupling).numpy()
         else:
             torch.mm(y_rows, coupling, out=inhibition_rows)

@@ -47,5 +47,6 @@ class Pneumatics:
         for k in range(target.shape[-3]):
             pressure = pressure + self.alpha * (target[..., k, :, :] - pressure)
             np.add(pressure, noise[..., k, :, :], out=observed[..., k, :, :])
-        bend = torch.tanh(torch.from_numpy(self.cfg.saturation * np.minimum(np.maximum(observed, 0.0), 1.0))).numpy() / self.norm
+        observed = np.minimum(np.maximum(observed, 0.0), 1.0)
+        bend = torch.tanh(torch.from_numpy(self.cfg.saturation * observed)).numpy() / self.norm
         return pressure, self.cfg.max_torque * (bend[..., 0, :] - bend[..., 1, :])
