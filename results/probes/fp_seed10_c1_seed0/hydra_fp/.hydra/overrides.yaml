@@ -1,0 +1,5 @@
+- stage=fictitious_play
+- seed=10
+- run_dir=results/probes/fp_seed10_c1_seed0
+- env.num_threads=1
+- resume=force

@@ -1,0 +1,4 @@
+- run_dir=results/probes/fp_seed11_c1_seed1
+- tests=50
+- seed=8200
+- env.num_threads=1

@@ -1,0 +1,5 @@
+- stage=fictitious_play
+- seed=11
+- run_dir=results/probes/fp_seed11_c1_seed1
+- env.num_threads=1
+- resume=force
