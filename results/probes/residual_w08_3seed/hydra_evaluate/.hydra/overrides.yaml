@@ -1,0 +1,7 @@
+- run_dir=results/probes/residual_w08_3seed
+- tests=50
+- seed=8200
+- env.num_threads=2
+- controller.mixing.mode=residual
+- controller.mixing.w1=0.2
+- controller.mixing.w2=0.8

@@ -1,0 +1,8 @@
+- stage=fictitious_play
+- seed=2
+- run_dir=results/probes/residual_w08_seed2
+- controller.mixing.mode=residual
+- controller.mixing.w1=0.2
+- controller.mixing.w2=0.8
+- env.num_threads=1
+- resume=force
