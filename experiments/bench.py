@@ -46,6 +46,7 @@ from hydra import compose, initialize_config_dir
 
 import snakerl.config  # noqa: F401  registers the schemas
 from snakerl import make_env
+from snakerl.machine import fingerprint
 from snakerl.robot.batch import BatchPhysics
 from snakerl.config import Config, to_object
 
@@ -277,6 +278,7 @@ def main() -> None:
         "threads": args.threads,
         "steps": args.steps,
         "cpu_count": os.cpu_count(),
+        "machine": fingerprint(),  # MuJoCo's speed differs from one CPU model to the next
         "load_avg_1min": round(os.getloadavg()[0], 2),  # other work on the machine skews every figure
         "load_avg_1min_at_start": round(load_start, 2),
         "targets": TARGETS,

@@ -67,14 +67,21 @@ def training_lines(run: Path) -> list[str]:
 
 
 def seed_lines(run: Path) -> list[str]:
-    """Every evaluated controller's success rate per seed and its standard deviation across seeds."""
-    controllers = json.loads((run / "metrics.json").read_text())["controllers"]
+    """Every evaluated controller's success rate per seed and its standard deviation across seeds, then R2's
+    head-link split per seed (the pooled one weighs each seed by its contact steps)."""
+    metrics = json.loads((run / "metrics.json").read_text())
+    controllers = metrics["controllers"]
     seeds = sorted(next(iter(controllers.values()))["seeds"])
     lines = ["| Success rate per seed | " + " | ".join(s.replace("seed", "seed ") for s in seeds) + " | std |",
              "|---" * (len(seeds) + 2) + "|"]
     for name, c in controllers.items():
         cells = [f"{c['seeds'][s]['success_rate']:.2f}" for s in seeds] + [f"{c['std_across_seeds']['success_rate']:.3f}"]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    splits = []
+    for s in seeds:
+        u2 = (metrics.get("r2_response_by_run") or {}).get(s, {}).get("head_u2")
+        splits.append(f"{u2['f1_neg'] - u2['f1_pos']:+.3f}" if u2 else "-")
+    lines.append("| head u2 split, f1 < 0 minus f1 > 0 | " + " | ".join(splits) + " | |")
     return lines
 
 

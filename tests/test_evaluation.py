@@ -16,6 +16,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from snakerl.config import ConfigError, to_object
 from snakerl.evaluation.metrics import paired_difference, pool_tests, r2_response
 from snakerl.evaluation.runner import CONTROLLERS, PAPER_ROWS, check_trained_settings, evaluate_run
+from snakerl.machine import fingerprint
 from snakerl.policies import build_controller, hold_r2_neutral
 from snakerl.training.stages import FINAL_FILES
 
@@ -127,5 +128,6 @@ def test_metrics_json_is_identical_whatever_the_thread_count(tmp_path):
                    if (SEED0 / case.stage / FINAL_FILES[case.networks[0]]).exists()}
         assert set(PAPER_ROWS) <= trained  # a stage still training (checkpoint only) is skipped, not an error
         assert set(metrics["controllers"]) == trained
+        assert metrics["machine"] == fingerprint() and metrics["machine"]["packages"]["mujoco"].startswith("4.0")
         outputs.append((out / "metrics.json").read_bytes())
     assert outputs[0] == outputs[1]

@@ -241,12 +241,14 @@ def test_compare_runs_training_reads_each_seeds_curve_ends_and_values(tmp_path):
 
 def test_compare_runs_seeds_prints_each_controllers_success_per_seed(tmp_path):
     seeds = {"seed0": {"success_rate": 0.9}, "seed1": {"success_rate": 0.7}}
-    metrics = {"controllers": {"vanilla_ppo": {"seeds": seeds, "std_across_seeds": {"success_rate": 0.1}}}}
+    metrics = {"controllers": {"vanilla_ppo": {"seeds": seeds, "std_across_seeds": {"success_rate": 0.1}}},
+               "r2_response_by_run": {"seed0": {"head_u2": {"f1_neg": 0.6, "f1_pos": 0.45}}}}
     (tmp_path / "metrics.json").write_text(json.dumps(metrics))
     done = _run(sys.executable, "experiments/compare_runs.py", "--seeds", str(tmp_path))
     assert done.returncode == 0, done.stderr
     assert "| Success rate per seed | seed 0 | seed 1 | std |" in done.stdout
     assert "| vanilla_ppo | 0.90 | 0.70 | 0.100 |" in done.stdout
+    assert "| head u2 split, f1 < 0 minus f1 > 0 | +0.150 | - | |" in done.stdout  # seed 1 has no R2 response
 
 
 def test_contact_exposure_counts_running_steps_only(smoke_pipeline, tmp_path):

@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from snakerl.machine import fingerprint
+
 
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = {"jam_ratio", "avg_linear_velocity", "success_rate", "avg_time_per_goal", "tests", "ci95"}
@@ -59,6 +61,7 @@ def test_sweep_runs_one_job_per_seed(tmp_path):
     for job in ("0", "1"):
         info = json.loads((tmp_path / job / "pretrain" / "run.json").read_text())
         assert info["seed"] == int(job) and info["env_steps"] == 512
+        assert info["machines"] == [fingerprint()]  # what a byte-for-byte rerun needs besides the command
 
 
 def test_damped_single_player_trains_c1_through_the_neutral_mixer(smoke_pipeline, tmp_path):

@@ -33,6 +33,7 @@ from snakerl.config import JAM_READINGS, Config, ConfigError, EnvConfig, EventCo
 from snakerl.env.task import FAILURE_NONE, TaskState, gait_window_steps, update_rules
 from snakerl.evaluation.metrics import (METRICS, paired_difference, pool_tests, r2_response, scenario_text, summarise,
                                         write_table)
+from snakerl.machine import fingerprint
 from snakerl.policies import build_controller, hold_r2_neutral
 from snakerl.training.checkpoint import write_text_atomic
 from snakerl.training.rundir import recorded_settings
@@ -255,7 +256,8 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path, names: tuple[st
                "r2_response_by_run": {run: r2_response(samples) for run, samples in aware.items()},
                "default_readings": {"jam": env_cfg.jam.reading, "velocity": "head_path",
                                     "time_per_goal": "successes"},
-               "tests": tests, "seed": cfg.seed, "runs": list(per_run), "scenario": scenario_text(env_cfg)}
+               "tests": tests, "seed": cfg.seed, "runs": list(per_run), "scenario": scenario_text(env_cfg),
+               "machine": fingerprint()}
     out = Path(cfg.out) if cfg.out else run_dir
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(json.dumps(metrics, indent=2), out / "metrics.json")

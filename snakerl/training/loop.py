@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from snakerl.config import BudgetConfig, CollectorConfig
 from snakerl.env.snake_env import SnakeEnv
+from snakerl.machine import fingerprint
 from snakerl.policies import Controller
 from snakerl.training.checkpoint import CheckpointError, load, load_into, save_atomic, write_text_atomic
 from snakerl.training.collectors import make_collector
@@ -85,8 +86,9 @@ def git_commit() -> str:
 
 
 def write_run_info(run_dir: Path, seed: int, state: "RunState") -> None:
-    """run.json: the command, seed, git commit(s), wall time and env steps behind the files beside it."""
+    """run.json: the command, seed, git commit(s), machine(s), wall time and env steps behind the files beside it."""
     info = {"command": " ".join(["python", *sys.argv]), "seed": seed, "git_commits": state.commits,
+            "machines": state.machines,
             "wall_time_s": round(state.wall_s, 1), "env_steps": state.frames, "iterations": state.iteration,
             "env_steps_per_s": round(state.frames / state.wall_s, 1) if state.wall_s else None}
     write_text_atomic(json.dumps(info, indent=2) + "\n", run_dir / "run.json")
@@ -113,6 +115,7 @@ class RunState:
     level: int = 0
     wall_s: float = 0.0  # training wall time summed over every (resumed) process
     commits: list[str] = field(default_factory=list)  # code of each process that worked on the run
+    machines: list[dict] = field(default_factory=list)  # snakerl.machine.fingerprint() of each, where it differs
     history: list[dict] = field(default_factory=list)
     phases: dict[str, dict] = field(default_factory=dict)  # name -> {"frames", "done", "value"}
 
@@ -141,6 +144,8 @@ class Trainer:
         commit = git_commit()
         if commit not in self.state.commits:
             self.state.commits.append(commit)
+        if fingerprint() not in self.state.machines:
+            self.state.machines.append(fingerprint())
 
     # ------------------------------------------------------------------ checkpoints
     def _restore(self, path: Path) -> None:
