@@ -272,6 +272,9 @@ class MixingConfig:
         _check(abs(self.w1 + self.w2 - 1) < 1e-6, "controller.mixing.w1+w2", "w1 + w2 == 1", self.w1 + self.w2)
 
 
+R2_INPUTS = ("all", "contact")
+
+
 @dataclass
 class ControllerConfig:
     name: str = "contact_aware"
@@ -282,6 +285,7 @@ class ControllerConfig:
     r2_init_log_std: Optional[float] = None  # R2's initial tonic noise (log std); None: init_log_std
     c1_min_termination: float = 0.02  # floor of C1's switching probability while sampling (0: plain beta)
     r2_mirror: bool = False  # R2 left-right symmetric: steering odd, noise and value even under the reflection
+    r2_inputs: str = "all"  # what R2's actor reads: all of zeta (the paper) or "contact" (zeta_15:26 only)
     mixing: MixingConfig = field(default_factory=MixingConfig)
 
     def __post_init__(self) -> None:
@@ -297,6 +301,7 @@ class ControllerConfig:
         _check(_finite(self.c1_min_termination) and 0 <= self.c1_min_termination < 1, "controller.c1_min_termination",
                "a number in [0, 1)", self.c1_min_termination)
         _check(isinstance(self.r2_mirror, bool), "controller.r2_mirror", "true|false", self.r2_mirror)
+        _check(self.r2_inputs in R2_INPUTS, "controller.r2_inputs", "|".join(R2_INPUTS), self.r2_inputs)
 
 
 @dataclass

@@ -7,7 +7,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from snakerl.config import ControllerConfig
+from snakerl.config import ConfigError, ControllerConfig
 from snakerl.env.snake_env import c1_feedback_size, observation_size
 from snakerl.policies import TonicMixer, build_controller
 from snakerl.policies.c1 import OptionCriticC1
@@ -370,3 +370,37 @@ def test_a_mirrored_r2_file_is_refused_by_a_plain_r2_naming_the_setting(env_conf
     plain = build_controller(ControllerConfig(hidden=8, layers=2), env_config("train"))
     with pytest.raises(CheckpointError, match="controller.r2_mirror"):
         load_into(plain["r2_actor"], mirrored["r2_actor"].state_dict(), tmp_path / "r2.pt")
+
+
+def test_a_contact_only_r2_steers_by_contacts_and_the_nearest_post_alone(env_config, tmp_path):
+    """controller.r2_inputs=contact: R2's actor reads zeta_15:26 only (its critic all of zeta); a plain R2's
+    file is refused naming the setting."""
+    from snakerl.env.snake_env import contact_features
+    from snakerl.training.checkpoint import CheckpointError, load_into
+
+    torch.manual_seed(0)
+    controller = build_controller(ControllerConfig(hidden=16, layers=3, r2_inputs="contact"), env_config("train"))
+    actor, critic = controller["r2_actor"], controller["r2_critic"]
+    with torch.no_grad():  # large output weights, so the test is not passed by a near-zero R2
+        actor.module[0].module[0].net.net[-1].weight.normal_()
+    first = observation_size(N) - contact_features(N)
+    assert first == 14  # the paper's zeta_1:14 (goal state, curvatures, C1's last action) is what is left out
+    obs = torch.randn(B, observation_size(N), generator=torch.Generator().manual_seed(2))
+    other_state, other_contact = obs.clone(), obs.clone()
+    other_state[:, :first] = torch.randn(B, first, generator=torch.Generator().manual_seed(3))
+    other_contact[:, first:] = torch.randn(B, observation_size(N) - first, generator=torch.Generator().manual_seed(4))
+    outs = []
+    for x in (obs, other_state, other_contact):
+        td = TensorDict({"observation": x}, [B])
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            actor(td)
+        critic(td)
+        outs.append(td)
+    assert torch.equal(outs[0]["r2_loc"], outs[1]["r2_loc"]) and torch.equal(outs[0]["r2_scale"], outs[1]["r2_scale"])
+    assert not torch.allclose(outs[0]["r2_loc"], outs[2]["r2_loc"])
+    assert not torch.allclose(outs[0]["r2_value"], outs[1]["r2_value"])  # the critic still sees the goal state
+    plain = build_controller(ControllerConfig(hidden=16, layers=3), env_config("train"))
+    with pytest.raises(CheckpointError, match="controller.r2_inputs"):
+        load_into(actor, plain["r2_actor"].state_dict(), tmp_path / "r2.pt")
+    with pytest.raises(ConfigError, match="controller.r2_inputs.*all|contact"):
+        ControllerConfig(r2_inputs="curvature")

@@ -14,6 +14,8 @@ c1_min_termination: 0.02        # while sampling, C1's option ends with probabil
                                 # option's Q current once beta has gone to 0 (README, C1's options)
 r2_mirror: false                # true: R2 left-right symmetric, it can steer by contact or a post's side, not
                                 # by a constant bias (README, A mirror-symmetric R2)
+r2_inputs: all                  # what R2's actor reads: all of zeta, as the paper's R2; contact: zeta_15:26 only
+                                # (contact vector, nearest post), its critic all of zeta (README, A contact-only R2)
 mixing:
   w1: 0.5               # u = w1 u1 + w2 u2 on triggered steps; w1 + w2 = 1, both > 0. ASSUMPTION
   w2: 0.5

@@ -47,8 +47,14 @@ def c1_feedback_size(n_links: int) -> int:
     return n_links + 2
 
 
+def contact_features(n_links: int) -> int:
+    """The last entries of zeta: the squashed contact vector (2 per body) and the nearest obstacle's distance
+    and bearing (zeta_15:26 for 4 links)."""
+    return 2 * (n_links + 1) + 2
+
+
 def observation_size(n_links: int) -> int:
-    return 4 + n_links + c1_feedback_size(n_links) + 2 * (n_links + 1) + 2
+    return 4 + n_links + c1_feedback_size(n_links) + contact_features(n_links)
 
 
 def observation_scale(n_links: int) -> torch.Tensor:

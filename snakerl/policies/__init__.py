@@ -43,7 +43,8 @@ def build_controller(cfg: ControllerConfig, env_cfg: EnvConfig) -> Controller:
     mixer = TonicMixer(cfg.mixing.w1, cfg.mixing.w2, use_r2=use_r2, mode=cfg.mixing.mode)
     if use_r2:
         r2_log_std = cfg.init_log_std if cfg.r2_init_log_std is None else cfg.r2_init_log_std
-        r2_actor, r2_critic = make_r2(n, cfg.hidden, cfg.layers, math.exp(r2_log_std), cfg.r2_mirror)
+        r2_actor, r2_critic = make_r2(n, cfg.hidden, cfg.layers, math.exp(r2_log_std), cfg.r2_mirror,
+                                      cfg.r2_inputs)
         networks.update(r2_actor=r2_actor, r2_critic=r2_critic)
         policy = TensorDictSequential(c1, r2_actor, mixer)
     else:

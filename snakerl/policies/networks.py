@@ -25,6 +25,19 @@ class Scaled(nn.Module):
         return self.net(x / self.scale)
 
 
+class SelectFeatures(nn.Module):
+    """Applies ``net`` to the input features ``index`` only (the index is saved with the weights, so a file
+    trained on other features does not load)."""
+
+    def __init__(self, index: torch.Tensor, net: nn.Module):
+        super().__init__()
+        self.register_buffer("index", index.clone())
+        self.net = net
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x.index_select(-1, self.index))
+
+
 def scaled_mlp(scale: torch.Tensor, out_features: int, hidden: int, layers: int) -> nn.Module:
     return Scaled(scale, mlp(scale.numel(), out_features, hidden, layers))
 

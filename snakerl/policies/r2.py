@@ -1,4 +1,4 @@
-"""R2: the event-triggered regulator, a Gaussian policy over n raw tonic actions a2 from all of zeta.
+"""R2: the event-triggered regulator, a Gaussian policy over n raw tonic actions a2 from zeta.
 
 R2 samples every step (cheap), but the mixer uses a2 only where the env's ``event`` flag is set, and R2's
 policy loss counts only those steps (snakerl.training.learners).
@@ -12,24 +12,30 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import nn
 from torchrl.modules import IndependentNormal, NormalParamExtractor, ProbabilisticActor, ValueOperator
 
-from snakerl.env.snake_env import observation_mirror, observation_scale
+from snakerl.env.snake_env import contact_features, observation_mirror, observation_scale, observation_size
 from snakerl.policies.c1 import INITIAL_MEAN_SCALE
-from snakerl.policies.networks import MirrorSymmetric, scaled_mlp
+from snakerl.policies.networks import MirrorSymmetric, SelectFeatures, scaled_mlp
 
 
-def make_r2(n_links: int, hidden: int, layers: int, init_std: float, mirror: bool = False
+def make_r2(n_links: int, hidden: int, layers: int, init_std: float, mirror: bool = False, inputs: str = "all"
             ) -> tuple[ProbabilisticActor, ValueOperator]:
-    """Actor (a2 ~ N(loc(zeta), scale(zeta)), scale starting at ``init_std``) and critic, both reading all of zeta.
+    """Actor (a2 ~ N(loc(zeta), scale(zeta)), scale starting at ``init_std``) and critic, the critic reading all
+    of zeta.
 
+    ``inputs``: what the actor reads, all of zeta (the paper) or ``"contact"``: the contact forces and the nearest
+    obstacle's distance and bearing only (zeta_15:26), so that it can steer by nothing but what triggered it.
     ``mirror``: both are made left-right symmetric (``MirrorSymmetric``): loc odd, scale and value even under the
     reflection of zeta, so what R2 learns from a contact on one side holds, reflected, for the other side.
     """
-    scale = observation_scale(n_links)
-    body = scaled_mlp(scale, 2 * n_links, hidden, layers)
+    scale, size = observation_scale(n_links), observation_size(n_links)
+    index = torch.arange(size - contact_features(n_links) if inputs == "contact" else 0, size)
+    body = scaled_mlp(scale[index], 2 * n_links, hidden, layers)
     critic_net = scaled_mlp(scale, 1, hidden, layers)
     with torch.no_grad():  # a2 starts near 0 (u2 = 0.5): a random R2 must not bias the gait by itself
         body.net[-1].weight[:n_links] *= INITIAL_MEAN_SCALE
         body.net[-1].bias[:n_links] = 0.0
+    if inputs == "contact":
+        body = SelectFeatures(index, body)
     if mirror:
         reflection = observation_mirror(n_links)
         body = MirrorSymmetric(body, reflection, torch.cat((-torch.ones(n_links), torch.ones(n_links))))
