@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=1
+- run_dir=results/probes/r2_contact_seed1
+- controller.r2_inputs=contact
+- env.num_threads=1
+- resume=force
