@@ -89,6 +89,7 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--draws", type=int, default=2000, help="random states for the coupling-product check")
     args = parser.parse_args(argv)
+    torch.set_num_threads(1)  # as the CLI and bench.py run the env: a second torch thread costs ~2 ms a window
     result = {"ms_per_step": {str(n): breakdown(n, args.steps) for n in args.num_envs}, "steps": args.steps,
               "coupling_product_bit_mismatches": coupling_mismatches(args.draws), "draws": args.draws}
     print(json.dumps(result))
