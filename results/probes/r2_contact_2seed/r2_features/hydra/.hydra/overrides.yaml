@@ -1,0 +1,6 @@
+- run_dir=results/probes/r2_contact_2seed
+- tests=50
+- seed=8200
+- env.num_threads=1
+- controller.r2_inputs=contact
+- out=results/probes/r2_contact_2seed/r2_features
