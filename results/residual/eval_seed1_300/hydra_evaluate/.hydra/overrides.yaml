@@ -1,0 +1,6 @@
+- run_dir=results/residual
+- tests=300
+- seed=1
+- env.num_threads=2
+- controller.mixing.mode=residual
+- out=results/residual/eval_seed1_300
