@@ -1,10 +1,11 @@
 """What a result depends on besides the code, the config and the seed: the CPU's vector units and the packages.
 
-Trajectories are chaotic, so one differing last bit in a network's tanh (torch picks AVX2 or AVX-512 kernels at
-run time) or in the physics grows into another trajectory within an episode: the same command reproduces a
-``metrics.json`` byte for byte on machines with the same fingerprint, and gives other draws of the same
-quantities elsewhere (README, "Reproducing a number"). Every ``run.json``, ``metrics.json`` and bench result
-records it.
+Trajectories are chaotic, so one differing last bit grows into another trajectory within an episode, and the
+last bits depend on the CPU: MKL's small products (the CPG's 4x4 coupling product gave other bits on one
+machine's CPU than on another's, ``experiments/step_breakdown.py``) and the kernels torch picks at run time
+(AVX2, AVX-512). The same command reproduces a ``metrics.json`` byte for byte on machines with the same
+fingerprint and gives other draws of the same quantities elsewhere (README, "Reproducing a number on another
+machine"). Every ``run.json``, ``metrics.json`` and bench result records it.
 """
 
 from __future__ import annotations
@@ -29,8 +30,10 @@ def _cpu_model() -> str:
 
 def _numpy_simd() -> list[str]:
     """The SIMD targets numpy dispatches to on this CPU (what ``numpy.show_runtime`` lists as found)."""
-    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
-
+    try:  # numpy's private module: a numpy that moves it gives an empty list, not an error
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:
+        return []
     return [name for name in __cpu_dispatch__ if __cpu_features__.get(name)]
 
 
