@@ -138,16 +138,34 @@ def test_reflex_r2_sets_the_rule_on_its_links_only():
     import torch
     from tensordict import TensorDict
 
-    from experiments.r2_headroom import ANGLE, CONTACT_START, ReflexR2
+    from snakerl.policies.r2 import ReflexR2
 
     obs = torch.zeros(2, 26)
-    obs[:, CONTACT_START] = torch.tensor([0.5, -0.25])
-    obs[:, ANGLE] = torch.tensor([torch.pi / 2, 0.0])
+    obs[:, 14] = torch.tensor([0.5, -0.25])  # zeta_15: tanh(f1)
+    obs[:, 25] = torch.tensor([torch.pi / 2, 0.0])  # zeta_26: the nearest post's bearing
     td = TensorDict({"observation": obs, "c1_action": torch.zeros(2, 4)}, batch_size=[2])
     contact = ReflexR2("contact", 2.0, links=1)(td.clone()).get("r2_action")
     assert torch.allclose(contact, torch.tensor([[-1.0, 0, 0, 0], [0.5, 0, 0, 0]]))
     bearing = ReflexR2("bearing", -1.0, links=4)(td.clone()).get("r2_action")
     assert torch.allclose(bearing, torch.tensor([[-1.0] * 4, [0.0] * 4]))
+
+
+def test_reflex_r2_adds_to_the_learned_action_it_wraps():
+    import torch
+    from tensordict import TensorDict
+
+    from snakerl.policies.r2 import NeutralR2, ReflexR2
+
+    class Learned(NeutralR2):
+        def forward(self, td):
+            td.set("r2_action", torch.full_like(td.get("c1_action"), 0.3))
+            return td
+
+    obs = torch.zeros(2, 26)
+    obs[:, 14] = torch.tensor([0.5, -0.25])
+    td = TensorDict({"observation": obs, "c1_action": torch.zeros(2, 4)}, batch_size=[2])
+    a2 = ReflexR2("contact", -1.0, links=1, base=Learned())(td).get("r2_action")
+    assert torch.allclose(a2, torch.tensor([[0.8, 0.3, 0.3, 0.3], [0.05, 0.3, 0.3, 0.3]]))
 
 
 def test_r2_headroom_pairs_every_reflex_with_neutral(smoke_pipeline, tmp_path):

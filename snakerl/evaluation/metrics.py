@@ -32,7 +32,8 @@ COLUMNS = {"jam_ratio": "Jam ratio", "avg_linear_velocity": "Avg. linear velocit
 METRICS = tuple(COLUMNS)
 VELOCITY_READINGS = {"head_path": "head_path_m", "com_path": "com_path_m"}
 TIME_READINGS = ("successes", "total_over_goals")
-PER_TEST = ("success", "failure", "stalled", "duration_s", "jam_time_s", "head_path_m", "com_path_m")
+PER_TEST = ("success", "failure", "stalled", "duration_s", "jam_time_s", "head_path_m", "com_path_m", "reward")
+REWARD_RATE = "reward_per_s"  # the shared reward per second of task: what both players maximise, not a Table I column
 FAILURES = ((1, "starvation"), (2, "missed"), (3, "timeout"))
 BOOTSTRAP = 2000
 R2_CASES = ("f1_neg", "f1_pos", "no_contact")
@@ -48,13 +49,16 @@ def _metrics(rec: dict, idx: np.ndarray, velocity: str = "head_path", time_per_g
         per_goal = float(times.mean()) if times.size else float("nan")
     else:
         per_goal = float(duration / success.sum()) if success.sum() else float("nan")
-    return {
+    row = {
         "jam_ratio": float(rec["jam_time_s"][idx].sum() / duration) if duration else float("nan"),
         "avg_linear_velocity": float(rec[VELOCITY_READINGS[velocity]][idx].sum() / duration) if duration
         else float("nan"),
         "success_rate": float(success.mean()),
         "avg_time_per_goal": per_goal,
     }
+    if "reward" in rec:  # records made by run_tests; hand-made ones in tests may lack it
+        row[REWARD_RATE] = float(rec["reward"][idx].sum() / duration) if duration else float("nan")
+    return row
 
 
 def failure_counts(rec: dict) -> dict[str, int]:
@@ -84,25 +88,25 @@ def summarise(rec: dict, seed: int = 0) -> dict:
 
 def pool_tests(records: list[dict]) -> dict:
     """Several runs' per-test arrays (same tasks in every run's record of each controller) end to end."""
-    return {k: np.concatenate([r[k] for r in records]) for k in PER_TEST}
+    return {k: np.concatenate([r[k] for r in records]) for k in PER_TEST if all(k in r for r in records)}
 
 
-def paired_difference(a: dict, b: dict, seed: int = 0) -> dict:
-    """Metrics of ``a`` minus those of ``b`` on the same tests, with a 95% paired bootstrap interval: each
-    resample draws test indices once and uses them for both controllers."""
+def paired_difference(a: dict, b: dict, seed: int = 0, keys: tuple[str, ...] = METRICS) -> dict:
+    """Metrics ``keys`` of ``a`` minus those of ``b`` on the same tests, with a 95% paired bootstrap interval:
+    each resample draws test indices once and uses them for both controllers."""
     n = a["success"].shape[0]
     if b["success"].shape[0] != n:
         raise ValueError(f"paired records differ in length: {n} vs {b['success'].shape[0]} tests")
 
     def diff(idx):
         ma, mb = _metrics(a, idx), _metrics(b, idx)
-        return {k: ma[k] - mb[k] for k in METRICS}
+        return {k: ma[k] - mb[k] for k in keys}
 
     point = diff(np.arange(n))
     rng = np.random.default_rng(seed)
     samples = [diff(rng.integers(0, n, n)) for _ in range(BOOTSTRAP)]
     ci = {k: [float(np.nanpercentile([s[k] for s in samples], 2.5)),
-              float(np.nanpercentile([s[k] for s in samples], 97.5))] for k in METRICS}
+              float(np.nanpercentile([s[k] for s in samples], 97.5))] for k in keys}
     return {k: float(v) for k, v in point.items()} | {"ci95": ci, "tests": n}
 
 

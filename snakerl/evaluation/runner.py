@@ -86,14 +86,16 @@ class ReadingTracker:
         self.jam_steps = np.zeros(tests, dtype=np.int64)
         self.head_path = np.zeros(tests)
         self.com_path = np.zeros(tests)
+        self.reward = np.zeros(tests)
 
-    def step(self, head_contact, speed, goal_speed, reached, head_step, com_step) -> None:
+    def step(self, head_contact, speed, goal_speed, reached, head_step, com_step, reward) -> None:
         jammed, failed = update_rules(self.cfg, self.task, head_contact, speed, goal_speed, reached, self.reading)
         a = self.active
         self.steps[a] += 1
         self.jam_steps[a] += jammed[a]
         self.head_path[a] += head_step[a]
         self.com_path[a] += com_step[a]
+        self.reward[a] += reward[a]
         self.success |= a & reached
         self.failure = np.where(a & (failed != FAILURE_NONE), failed, self.failure)
         self.active = a & ~reached & (failed == FAILURE_NONE)
@@ -105,7 +107,7 @@ class ReadingTracker:
                 "stalled": stalled(positions, self.steps, timed_out, int(round(STALL_WINDOW_S / dt)),
                                    v0 * STALL_WINDOW_S),
                 "duration_s": self.steps * dt, "jam_time_s": self.jam_steps * dt, "head_path_m": self.head_path.copy(),
-                "com_path_m": self.com_path.copy()}
+                "com_path_m": self.com_path.copy(), "reward": self.reward.copy()}
 
 
 def run_tests(env_cfg: EnvConfig, policy, tests: int, max_steps: int, seed: int, traces: int = 0) -> dict:
@@ -138,7 +140,7 @@ def run_tests(env_cfg: EnvConfig, policy, tests: int, max_steps: int, seed: int,
             signals = (nxt.get("head_contact").squeeze(-1).numpy(), speed,
                        nxt.get("goal_velocity").squeeze(-1).numpy().astype(np.float64),
                        nxt.get("goal_reached").squeeze(-1).numpy(), np.linalg.norm(head - positions[-1], axis=-1),
-                       speed * dt)
+                       speed * dt, nxt.get("reward").squeeze(-1).numpy().astype(np.float64))
             positions.append(head)
             for tracker in trackers.values():
                 tracker.step(*signals)

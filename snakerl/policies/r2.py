@@ -60,3 +60,29 @@ class NeutralR2(TensorDictModuleBase):
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         td.set("r2_action", torch.zeros_like(td.get("c1_action")))
         return td
+
+
+class ReflexR2(TensorDictModuleBase):
+    """A fixed reflex in R2's place, or added to a learned R2's action (``base``): the diagnostics that ask
+    what a reaction to contact would buy (experiments/r2_headroom.py, experiments/r2_sign.py).
+
+    a2 = base(zeta) + gain * signal on the first ``links`` links (base 0 without one). ``source`` "contact":
+    signal = -tanh(f1) (the paper's Fig. 11: f1 < 0 raises the head's extensor input, so gain > 0 is the
+    paper's direction); "bearing": signal = sin(bearing of the nearest post), every triggered step."""
+
+    out_keys = ["r2_action"]
+
+    def __init__(self, source: str, gain: float, links: int, base: TensorDictModuleBase | None = None):
+        super().__init__()
+        self.source, self.gain, self.links, self.base = source, gain, links, base
+        self.in_keys = ["observation", "c1_action"] + ([k for k in base.in_keys if k != "observation"] if base else [])
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        obs = td.get("observation")
+        n = td.get("c1_action").shape[-1]
+        contact_start = observation_size(n) - contact_features(n)  # zeta_15 for 4 links: tanh(f1)
+        signal = -obs[..., contact_start] if self.source == "contact" else torch.sin(obs[..., -1])
+        a2 = self.base(td).get("r2_action").clone() if self.base is not None else torch.zeros_like(td.get("c1_action"))
+        a2[..., : self.links] += self.gain * signal.unsqueeze(-1)
+        td.set("r2_action", a2)
+        return td
