@@ -15,42 +15,15 @@ import json
 import sys
 from pathlib import Path
 
-import torch
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import TensorDictSequential
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from snakerl.cli import entry, pair_run_and_out, scenario_envs  # noqa: E402
 from snakerl.evaluation.metrics import paired_difference, summarise  # noqa: E402
 from snakerl.evaluation.runner import controller_policy, run_tests  # noqa: E402
+from snakerl.policies.r2 import ReflexR2  # noqa: E402
 from snakerl.training.checkpoint import write_text_atomic  # noqa: E402
-
-CONTACT_START = 14  # zeta_15:24 (tanh of the contact vector; f1, the head's, first) for n = 4 links
-ANGLE = 25  # zeta_26: the bearing of the nearest post from the head, rad
-
-
-class ReflexR2(TensorDictModuleBase):
-    """a2 = gain * signal on the links of ``links``: a fixed rule in R2's place.
-
-    ``source`` "contact": signal = -tanh(f1) (the paper's Fig. 11: f1 < 0 raises the head's extensor input);
-    "bearing": signal = sin(bearing of the nearest post), every triggered step, contact or not."""
-
-    in_keys = ["observation", "c1_action"]
-    out_keys = ["r2_action"]
-
-    def __init__(self, source: str, gain: float, links: int):
-        super().__init__()
-        self.source, self.gain, self.links = source, gain, links
-
-    def forward(self, td: TensorDictBase) -> TensorDictBase:
-        obs = td.get("observation")
-        signal = -obs[:, CONTACT_START] if self.source == "contact" else torch.sin(obs[:, ANGLE])
-        a2 = torch.zeros_like(td.get("c1_action"))
-        a2[:, : self.links] = self.gain * signal.unsqueeze(-1)
-        td.set("r2_action", a2)
-        return td
-
 
 REFLEXES = {"neutral": None, "learned": None}
 for _source in ("contact", "bearing"):

@@ -286,6 +286,7 @@ class ControllerConfig:
     c1_min_termination: float = 0.02  # floor of C1's switching probability while sampling (0: plain beta)
     r2_mirror: bool = False  # R2 left-right symmetric: steering odd, noise and value even under the reflection
     r2_inputs: str = "all"  # what R2's actor reads: all of zeta (the paper) or "contact" (zeta_15:26 only)
+    r2_reflex_gain: Optional[float] = None  # R2's head mean + k (-tanh f1), k learnable from this; None: no term
     mixing: MixingConfig = field(default_factory=MixingConfig)
 
     def __post_init__(self) -> None:
@@ -302,6 +303,11 @@ class ControllerConfig:
                "a number in [0, 1)", self.c1_min_termination)
         _check(isinstance(self.r2_mirror, bool), "controller.r2_mirror", "true|false", self.r2_mirror)
         _check(self.r2_inputs in R2_INPUTS, "controller.r2_inputs", "|".join(R2_INPUTS), self.r2_inputs)
+        _check(self.r2_reflex_gain is None or (_finite(self.r2_reflex_gain) and -10 <= self.r2_reflex_gain <= 10),
+               "controller.r2_reflex_gain", "null or a number in [-10, 10]", self.r2_reflex_gain)
+        _check(self.r2_reflex_gain is None or not self.r2_mirror, "controller.r2_reflex_gain",
+               "null when controller.r2_mirror=true (a reflex on f1 alone is not mirror-symmetric)",
+               self.r2_reflex_gain)
 
 
 @dataclass

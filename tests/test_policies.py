@@ -404,3 +404,32 @@ def test_a_contact_only_r2_steers_by_contacts_and_the_nearest_post_alone(env_con
         load_into(actor, plain["r2_actor"].state_dict(), tmp_path / "r2.pt")
     with pytest.raises(ConfigError, match="controller.r2_inputs.*all|contact"):
         ControllerConfig(r2_inputs="curvature")
+
+
+def test_an_r2_that_starts_from_a_reflex_adds_a_learnable_gain_on_the_head_contact(env_config, tmp_path):
+    """controller.r2_reflex_gain=k0: R2's head-link mean is the network's plus k (-tanh f1), k a parameter
+    starting at k0 and nothing else moved; a plain R2's file is refused naming the setting."""
+    from snakerl.training.checkpoint import CheckpointError, load_into
+
+    torch.manual_seed(0)
+    reflex = build_controller(ControllerConfig(hidden=16, layers=3, r2_reflex_gain=-1.5), env_config("train"))
+    torch.manual_seed(0)
+    plain = build_controller(ControllerConfig(hidden=16, layers=3), env_config("train"))
+    actor = reflex["r2_actor"]
+    gains = [p for name, p in actor.named_parameters() if name.endswith("gain")]
+    assert len(gains) == 1 and gains[0].item() == -1.5
+    obs = torch.randn(B, observation_size(N), generator=torch.Generator().manual_seed(5))
+    obs[:, 14] = torch.linspace(-0.8, 0.8, B)  # zeta_15: tanh(f1)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        with_reflex = actor(TensorDict({"observation": obs}, [B]))
+        without = plain["r2_actor"](TensorDict({"observation": obs}, [B]))
+    shift = with_reflex["r2_loc"] - without["r2_loc"]
+    assert torch.allclose(shift[:, 0], 1.5 * obs[:, 14], atol=1e-6)  # -k tanh(f1) with k = -1.5
+    assert torch.equal(shift[:, 1:], torch.zeros_like(shift[:, 1:]))
+    assert torch.equal(with_reflex["r2_scale"], without["r2_scale"])
+    with pytest.raises(CheckpointError, match="controller.r2_reflex_gain"):
+        load_into(actor, plain["r2_actor"].state_dict(), tmp_path / "r2.pt")
+    with pytest.raises(ConfigError, match="controller.r2_reflex_gain"):
+        ControllerConfig(r2_reflex_gain=float("nan"))
+    with pytest.raises(ConfigError, match="controller.r2_reflex_gain.*r2_mirror"):
+        ControllerConfig(r2_reflex_gain=1.0, r2_mirror=True)

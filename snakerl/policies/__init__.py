@@ -44,7 +44,7 @@ def build_controller(cfg: ControllerConfig, env_cfg: EnvConfig) -> Controller:
     if use_r2:
         r2_log_std = cfg.init_log_std if cfg.r2_init_log_std is None else cfg.r2_init_log_std
         r2_actor, r2_critic = make_r2(n, cfg.hidden, cfg.layers, math.exp(r2_log_std), cfg.r2_mirror,
-                                      cfg.r2_inputs)
+                                      cfg.r2_inputs, cfg.r2_reflex_gain)
         networks.update(r2_actor=r2_actor, r2_critic=r2_critic)
         policy = TensorDictSequential(c1, r2_actor, mixer)
     else:

@@ -17,8 +17,8 @@ from snakerl.policies.c1 import INITIAL_MEAN_SCALE
 from snakerl.policies.networks import MirrorSymmetric, SelectFeatures, scaled_mlp
 
 
-def make_r2(n_links: int, hidden: int, layers: int, init_std: float, mirror: bool = False, inputs: str = "all"
-            ) -> tuple[ProbabilisticActor, ValueOperator]:
+def make_r2(n_links: int, hidden: int, layers: int, init_std: float, mirror: bool = False, inputs: str = "all",
+            reflex_gain: float | None = None) -> tuple[ProbabilisticActor, ValueOperator]:
     """Actor (a2 ~ N(loc(zeta), scale(zeta)), scale starting at ``init_std``) and critic, the critic reading all
     of zeta.
 
@@ -26,6 +26,7 @@ def make_r2(n_links: int, hidden: int, layers: int, init_std: float, mirror: boo
     obstacle's distance and bearing only (zeta_15:26), so that it can steer by nothing but what triggered it.
     ``mirror``: both are made left-right symmetric (``MirrorSymmetric``): loc odd, scale and value even under the
     reflection of zeta, so what R2 learns from a contact on one side holds, reflected, for the other side.
+    ``reflex_gain``: the head link's mean gets ``ContactReflex``'s learnable term k (-tanh f1), k starting there.
     """
     scale, size = observation_scale(n_links), observation_size(n_links)
     index = torch.arange(size - contact_features(n_links) if inputs == "contact" else 0, size)
@@ -40,6 +41,8 @@ def make_r2(n_links: int, hidden: int, layers: int, init_std: float, mirror: boo
         reflection = observation_mirror(n_links)
         body = MirrorSymmetric(body, reflection, torch.cat((-torch.ones(n_links), torch.ones(n_links))))
         critic_net = MirrorSymmetric(critic_net, reflection, torch.ones(1))
+    if reflex_gain is not None:
+        body = ContactReflex(body, size - contact_features(n_links), reflex_gain)
     net = nn.Sequential(body, NormalParamExtractor(scale_mapping=f"biased_softplus_{init_std}"))
     module = TensorDictModule(net, in_keys=["observation"], out_keys=["r2_loc", "r2_scale"])
     actor = ProbabilisticActor(module, in_keys={"loc": "r2_loc", "scale": "r2_scale"}, out_keys=["r2_action"],
@@ -47,6 +50,23 @@ def make_r2(n_links: int, hidden: int, layers: int, init_std: float, mirror: boo
                                log_prob_key="r2_log_prob")
     critic = ValueOperator(critic_net, in_keys=["observation"], out_keys=["r2_value"])
     return actor, critic
+
+
+class ContactReflex(nn.Module):
+    """Adds k (-tanh f1) to the head link's mean action (output 0 of ``net``), k a learned scalar starting at
+    ``gain``: R2 starts from a fixed reaction to the head's contact (gain > 0: the paper's Fig. 11 direction)
+    and PPO's gradient on k says whether the shared reward keeps, grows or drops it."""
+
+    def __init__(self, net: nn.Module, contact_index: int, gain: float):
+        super().__init__()
+        self.net, self.contact_index = net, contact_index
+        self.gain = nn.Parameter(torch.tensor(float(gain)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out = self.net(x)
+        reflex = torch.zeros_like(out)
+        reflex[..., 0] = -self.gain * x[..., self.contact_index]
+        return out + reflex
 
 
 class NeutralR2(TensorDictModuleBase):
