@@ -94,7 +94,8 @@ def test_divergence_resets_only_that_snake(env_config, drive, monkeypatch, tmp_p
 
 GAITS = {  # case: (u_e for every link, K_f)
     "kf0.25": (0.5, 0.25), "balanced": (0.5, 0.5), "kf0.75": (0.5, 0.75), "kf1.0": (0.5, 1.0),
-    "left": (0.4, 0.5), "right": (0.6, 0.5),
+    "left": (0.4, 0.5), "right": (0.6, 0.5), "head_left": ([0.4, 0.5, 0.5, 0.5], 0.5),
+    "head_right": ([0.6, 0.5, 0.5, 0.5], 0.5),
 }
 GAIT_SECONDS = 30.0
 
@@ -103,7 +104,7 @@ GAIT_SECONDS = 30.0
 def gaits(env_config, drive):
     """Head positions [case, step, 2] of one open-loop rollout holding every case's action for 30 s."""
     env = open_loop_env(env_config, len(GAITS))
-    action = torch.tensor([[u] * 4 + [kf] for u, kf in GAITS.values()])
+    action = torch.tensor([(u if isinstance(u, list) else [u] * 4) + [kf] for u, kf in GAITS.values()])
     _, out = drive(env, action, int(GAIT_SECONDS / env.cfg.control_dt))
     position = out["head_position"].double().numpy()
     return {name: position[i] for i, name in enumerate(GAITS)}
@@ -126,6 +127,14 @@ def test_tonic_bias_turns(gaits):
     print(f"lateral displacement: u_e 0.4 {left:.2f} m, 0.5 {drift:.2f} m, 0.6 {right:.2f} m")
     assert left > 0.5 and right < -0.5
     assert left - drift > 0.5 and drift - right > 0.5
+
+
+def test_a_head_link_bias_alone_turns_the_same_way(gaits):
+    """The head link's tonic input alone steers like all four (u > 0.5: right, -y): the convention R2's reflexes
+    are read in (README, An R2 that starts from a reflex)."""
+    left, right, drift = gaits["head_left"][-1, 1], gaits["head_right"][-1, 1], gaits["balanced"][-1, 1]
+    print(f"lateral displacement, head link only: u_e 0.4 {left:.2f} m, 0.5 {drift:.2f} m, 0.6 {right:.2f} m")
+    assert left - drift > 0.3 and drift - right > 0.3
 
 
 def test_kf_sets_speed_monotonically(gaits):
