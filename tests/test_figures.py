@@ -181,6 +181,23 @@ def test_r2_headroom_pairs_every_reflex_with_neutral(smoke_pipeline, tmp_path):
     assert (out / "table.md").read_text().count("\n| ") == len(REFLEXES) + 1
 
 
+def test_r2_sign_pairs_each_reflex_with_the_learned_pair_and_its_opposite(smoke_pipeline, tmp_path):
+    from experiments.r2_sign import GAINS, KEYS, VARIANTS
+
+    out = tmp_path / "sign"
+    done = _run(sys.executable, "experiments/r2_sign.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
+                "tests=2", "budget.eval_max_steps=10", f"hydra.run.dir={tmp_path / 'hydra'}", timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    result = json.loads((out / "r2_sign.json").read_text())
+    assert set(result["rows"]) == set(VARIANTS)
+    assert result["rows"]["learned"]["minus_learned"]["success_rate"] == {"mean": 0.0, "ci95": [0.0, 0.0]}
+    assert set(result["paper_minus_opposite"]) == {f"paper_minus_opposite_{g}" for g in GAINS}
+    assert all(set(row["minus_learned"]) == set(KEYS) for row in result["rows"].values())
+    bad = _run(sys.executable, "experiments/r2_sign.py", f"run_dir={tmp_path}", f"out={out}", *SMOKE,
+               f"hydra.run.dir={tmp_path / 'hydra_bad'}", timeout=120)
+    assert bad.returncode == 2 and "run_dir=" in bad.stderr
+
+
 def test_phase_values_pairs_each_phase_with_the_one_before(smoke_pipeline, tmp_path):
     out = tmp_path / "values"
     done = _run(sys.executable, "experiments/phase_values.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
