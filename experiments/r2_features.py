@@ -62,6 +62,12 @@ def explained(x: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
     return float(1.0 - residual.var() / y.var()) if y.var() > 0 else 0.0, coef
 
 
+def reflex_gain(policy) -> float | None:
+    """The learned k of R2's ``ContactReflex`` (controller.r2_reflex_gain), None for an R2 without one."""
+    gains = [float(p) for name, p in policy.named_parameters() if name.endswith(".gain")]
+    return gains[0] if gains else None
+
+
 def fit_run(samples: dict[str, np.ndarray]) -> dict:
     groups = ("bearing", "contact", "curvature")
     links = {}
@@ -85,11 +91,11 @@ def main(cfg, raw):
     for run in run_dirs(run_dir):
         if not (run / "fictitious_play" / "r2.pt").exists():
             continue
-        record = run_tests(env_cfg, controller_policy(CONTROLLER, cfg, env_cfg, run), tests,
-                           cfg.budget.eval_max_steps, cfg.seed, traces=tests)
+        policy = controller_policy(CONTROLLER, cfg, env_cfg, run)
+        record = run_tests(env_cfg, policy, tests, cfg.budget.eval_max_steps, cfg.seed, traces=tests)
         name = str(run.relative_to(run_dir)) if run != run_dir else "."
         result["runs"][name] = fit_run(triggered_samples(record["trace"], env_cfg.contact_scale)) | {
-            "trigger": trigger_counts(record["trace"])}
+            "trigger": trigger_counts(record["trace"]), "reflex_gain": reflex_gain(policy)}
     out = output_dir("out", cfg.out) if cfg.out else run_dir
     lines = [f"What R2's u2 - 0.5 follows on triggered steps, {tests} test tasks, seed {cfg.seed} "
              "(experiments/r2_features.py): share of its variance explained", "",
@@ -107,6 +113,10 @@ def main(cfg, raw):
         t = block["trigger"]
         lines.append(f"| {name} | {t['active']} | {t['triggered']} ({t['triggered'] / max(t['active'], 1):.0%}) | "
                      f"{t['with_contact']} | {t['distance_only']} |")
+    gains = {name: block["reflex_gain"] for name, block in result["runs"].items() if block["reflex_gain"] is not None}
+    if gains:
+        lines += ["", "Learned gain k of R2's head reflex k (-tanh f1) (`controller.r2_reflex_gain`): "
+                  + ", ".join(f"{name} {k:+.3f}" for name, k in gains.items())]
     write_report(out, "r2_features", result, lines)
 
 

@@ -333,6 +333,16 @@ def test_reward_terms_splits_each_term_by_contact(smoke_pipeline, tmp_path):
                       whole["reward"]["mean"], atol=1e-6)
 
 
+def test_r2_features_reads_the_learned_reflex_gain(env_config):
+    from experiments.r2_features import reflex_gain
+    from snakerl.config import ControllerConfig
+    from snakerl.policies import build_controller
+
+    with_reflex = build_controller(ControllerConfig(hidden=8, layers=2, r2_reflex_gain=0.75), env_config("train"))
+    plain = build_controller(ControllerConfig(hidden=8, layers=2), env_config("train"))
+    assert reflex_gain(with_reflex.policy) == 0.75 and reflex_gain(plain.policy) is None
+
+
 def test_r2_features_finds_the_signal_u2_follows(smoke_pipeline, tmp_path):
     """On synthetic samples the fit gives the whole variance to the group u2 was made from; on the smoke run
     the script writes a row per link of every run it finds."""
