@@ -1,7 +1,7 @@
 """Does the shared reward pay for R2's reaction to contact? Each fictitious-play pair with a head-link reflex
 added to its learned R2, in the paper's direction and against it, on the same seeded tasks.
 
-    python experiments/r2_sign.py run_dir=results/paper out=results/probes/r2_sign tests=100 seed=8400 env.num_threads=2
+    python experiments/r2_sign.py run_dir=results/paper_noreflex out=results/probes/r2_sign tests=100 seed=8400 env.num_threads=2 controller.r2_reflex_gain=null
 
 The issue's "R2 reacts to contact" is the head link's split u2(f1 < 0) - u2(f1 > 0) >= 0.1; the learned R2s
 split by less. Here every run under ``run_dir`` (a seed) meets ``tests`` tasks with its learned pair and with

@@ -16,8 +16,9 @@ r2_mirror: false                # true: R2 left-right symmetric, it can steer by
                                 # by a constant bias (README, A mirror-symmetric R2)
 r2_inputs: all                  # what R2's actor reads: all of zeta, as the paper's R2; contact: zeta_15:26 only
                                 # (contact vector, nearest post), its critic all of zeta (README, A contact-only R2)
-r2_reflex_gain: null            # a number k0: R2's head mean + k (-tanh f1), k learned from k0 (k0 > 0 the paper's
-                                # Fig. 11 sign); null: no such term, the paper's R2 (README, An R2 that starts from a reflex)
+r2_reflex_gain: -1.5            # R2's head mean + k (-tanh f1), k learned from this (< 0: the head turns towards
+                                # the touched side); null: no such term, the paper's R2, and every run before this
+                                # (README, An R2 that starts from a reflex; chosen on probe tasks by r2_sign.py)
 mixing:
   w1: 0.5               # u = w1 u1 + w2 u2 on triggered steps; w1 + w2 = 1, both > 0. ASSUMPTION
   w2: 0.5

@@ -90,9 +90,12 @@ controller:
   r2_init_log_std: -0.7
   c1_min_termination: 0.02
   r2_mirror: false
+  r2_inputs: all
+  r2_reflex_gain: -1.5
   mixing:
     w1: 0.5
     w2: 0.5
+    mode: linear
 algo:
   ppo:
     lr: 0.0005

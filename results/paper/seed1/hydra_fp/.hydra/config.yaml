@@ -1,6 +1,6 @@
 seed: 1
 stage: fictitious_play
-run_dir: results/c1_floor/seed1
+run_dir: results/probes/r2_reflex_seed1
 device: cpu
 env:
   scenario: train
@@ -89,9 +89,13 @@ controller:
   init_log_std: -2.0
   r2_init_log_std: -0.7
   c1_min_termination: 0.02
+  r2_mirror: false
+  r2_inputs: all
+  r2_reflex_gain: -1.5
   mixing:
     w1: 0.5
     w2: 0.5
+    mode: linear
 algo:
   ppo:
     lr: 0.0005
@@ -142,4 +146,4 @@ collector:
 tests: null
 out: null
 steps: null
-resume: check
+resume: force

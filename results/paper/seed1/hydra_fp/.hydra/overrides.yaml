@@ -1,4 +1,6 @@
 - stage=fictitious_play
 - seed=1
-- run_dir=results/c1_floor/seed1
+- run_dir=results/probes/r2_reflex_seed1
+- controller.r2_reflex_gain=-1.5
 - env.num_threads=1
+- resume=force

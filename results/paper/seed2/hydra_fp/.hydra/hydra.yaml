@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: results/c1_floor/seed2/hydra_fp
+    dir: results/probes/r2_reflex_seed2/hydra_fp
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -111,17 +111,19 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=results/c1_floor/seed2/hydra_fp
+    - hydra.run.dir=results/probes/r2_reflex_seed2/hydra_fp
     - hydra.mode=RUN
     task:
     - stage=fictitious_play
     - seed=2
-    - run_dir=results/c1_floor/seed2
+    - run_dir=results/probes/r2_reflex_seed2
+    - controller.r2_reflex_gain=-1.5
     - env.num_threads=1
+    - resume=force
   job:
     name: train
     chdir: false
-    override_dirname: env.num_threads=1,run_dir=results/c1_floor/seed2,seed=2,stage=fictitious_play
+    override_dirname: controller.r2_reflex_gain=-1.5,env.num_threads=1,resume=force,run_dir=results/probes/r2_reflex_seed2,seed=2,stage=fictitious_play
     id: ???
     num: ???
     config_name: config
@@ -146,7 +148,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/results/c1_floor/seed2/hydra_fp
+    output_dir: /work/main/results/probes/r2_reflex_seed2/hydra_fp
     choices:
       collector: local
       budget: paper

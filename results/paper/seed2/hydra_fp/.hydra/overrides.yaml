@@ -1,4 +1,6 @@
 - stage=fictitious_play
 - seed=2
-- run_dir=results/c1_floor/seed2
+- run_dir=results/probes/r2_reflex_seed2
+- controller.r2_reflex_gain=-1.5
 - env.num_threads=1
+- resume=force

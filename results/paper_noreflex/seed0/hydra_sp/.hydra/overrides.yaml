@@ -1,0 +1,4 @@
+- stage=single_player
+- seed=0
+- run_dir=results/c1_floor/seed0
+- env.num_threads=1

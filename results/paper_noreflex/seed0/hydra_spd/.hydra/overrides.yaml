@@ -1,0 +1,4 @@
+- stage=single_player_damped
+- seed=0
+- run_dir=results/paper/seed0
+- env.num_threads=1

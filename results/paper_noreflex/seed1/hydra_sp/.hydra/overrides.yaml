@@ -1,0 +1,4 @@
+- stage=single_player
+- seed=1
+- run_dir=results/c1_floor/seed1
+- env.num_threads=1

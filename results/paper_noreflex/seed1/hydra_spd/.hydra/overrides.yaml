@@ -1,0 +1,4 @@
+- stage=single_player_damped
+- seed=1
+- run_dir=results/paper/seed1
+- env.num_threads=2

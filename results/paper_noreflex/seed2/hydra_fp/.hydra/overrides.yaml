@@ -1,0 +1,4 @@
+- stage=fictitious_play
+- seed=2
+- run_dir=results/c1_floor/seed2
+- env.num_threads=1

@@ -1,0 +1,5 @@
+- stage=pretrain
+- seed=2
+- run_dir=results/probes/c1_floor_seed2
+- controller.c1_min_termination=0.02
+- env.num_threads=1

@@ -1,0 +1,4 @@
+- stage=single_player
+- seed=2
+- run_dir=results/c1_floor/seed2
+- env.num_threads=1

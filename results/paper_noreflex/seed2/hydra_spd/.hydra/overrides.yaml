@@ -1,0 +1,4 @@
+- stage=single_player_damped
+- seed=2
+- run_dir=results/paper/seed2
+- env.num_threads=1
