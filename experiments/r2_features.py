@@ -64,7 +64,7 @@ def explained(x: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
 
 def reflex_gain(policy) -> float | None:
     """The learned k of R2's ``ContactReflex`` (controller.r2_reflex_gain), None for an R2 without one."""
-    gains = [float(p) for name, p in policy.named_parameters() if name.endswith(".gain")]
+    gains = [float(p.detach()) for name, p in policy.named_parameters() if name.endswith(".gain")]
     return gains[0] if gains else None
 
 

@@ -1,0 +1,5 @@
+- run_dir=results/paper
+- tests=50
+- seed=8200
+- env.num_threads=1
+- out=results/paper/r2_features
