@@ -74,7 +74,8 @@ def test_r2_neutral_keeps_c1_and_the_mixer(env_config):
     torch.manual_seed(0)
     controller = build_controller(cfg.controller, env_cfg)
     with torch.no_grad():
-        controller["r2_actor"].module[0].module[0].net[-1].bias.fill_(3.0)  # a learned-looking R2: u2 ~ 0.95
+        output_layer = [m for m in controller["r2_actor"].modules() if isinstance(m, torch.nn.Linear)][-1]
+        output_layer.bias.fill_(3.0)  # a learned-looking R2: u2 ~ 0.95
     n = env_cfg.robot.n_links
     obs = torch.randn(4, 4 + n + n + 2 + 2 * (n + 1) + 2)
     td = TensorDict({"observation": obs, "state": obs[:, : 4 + n], "event": torch.tensor([[True], [False]] * 2)},

@@ -1,0 +1,5 @@
+- run_dir=results/paper
+- tests=300
+- seed=1
+- env.num_threads=2
+- out=results/paper/eval_seed1_300
