@@ -1,0 +1,5 @@
+- run_dir=results/paper/seed2
+- out=results/probes/r2_headroom_reflex_seed2
+- tests=50
+- seed=8200
+- env.num_threads=2
