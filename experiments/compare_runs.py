@@ -45,8 +45,10 @@ def row(run: Path) -> str:
 
 
 def training_lines(run: Path) -> list[str]:
-    """Fig. 8's curve ends as a table, then one line of V^i per seed directory of ``run``."""
-    seeds = sorted(p for p in run.glob("seed*") if (p / "fig8_fictitious_play.json").is_file())
+    """Fig. 8's curve ends as a table, then one line of V^i per seed directory of ``run`` (``run`` itself where it
+    is one run, e.g. a probe)."""
+    seeds = [run] if (run / "fig8_fictitious_play.json").is_file() else \
+        sorted(p for p in run.glob("seed*") if (p / "fig8_fictitious_play.json").is_file())
     lines = ["| Fig. 8, expected episode reward where the curves end (last 100k env steps; +- standard error) "
              "| fictitious play | single player | difference | single player in its frozen evaluation phase |",
              "|---" * 5 + "|"]

@@ -272,6 +272,10 @@ def test_compare_runs_training_reads_each_seeds_curve_ends_and_values(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "| seed0 (env steps 100-200) | 250.0 +- 2.0 | 260.0 +- 2.0 | -10.0 +- 3.0 | - |" in done.stdout
     assert "- seed0: V = 100.0 +- 1.0, 120.5 +- 2.0; converged False, 4,096 env steps" in done.stdout
+    (seed / "metrics.json").write_text("{}")  # one run on its own (a probe directory) reads the same
+    alone = _run(sys.executable, "experiments/compare_runs.py", "--training", str(seed))
+    assert alone.returncode == 0, alone.stderr
+    assert "| seed0 (env steps 100-200) | 250.0 +- 2.0 | 260.0 +- 2.0 | -10.0 +- 3.0 | - |" in alone.stdout
 
 
 def test_compare_runs_seeds_prints_each_controllers_success_per_seed(tmp_path):

@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/short_r_seed0
+- algo.fp.phase_budget_frames=[150000,750000]
+- env.num_threads=1
+- resume=force
