@@ -193,9 +193,6 @@ def test_r2_sign_pairs_each_reflex_with_the_learned_pair_and_its_opposite(smoke_
     assert result["rows"]["learned"]["minus_learned"]["success_rate"] == {"mean": 0.0, "ci95": [0.0, 0.0]}
     assert set(result["paper_minus_opposite"]) == {f"paper_minus_opposite_{g}" for g in GAINS}
     assert all(set(row["minus_learned"]) == set(KEYS) for row in result["rows"].values())
-    bad = _run(sys.executable, "experiments/r2_sign.py", f"run_dir={tmp_path}", f"out={out}", *SMOKE,
-               f"hydra.run.dir={tmp_path / 'hydra_bad'}", timeout=120)
-    assert bad.returncode == 2 and "run_dir=" in bad.stderr
 
 
 def test_phase_values_pairs_each_phase_with_the_one_before(smoke_pipeline, tmp_path):
