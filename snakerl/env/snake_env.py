@@ -53,6 +53,11 @@ def contact_features(n_links: int) -> int:
     return 2 * (n_links + 1) + 2
 
 
+def head_contact_index(n_links: int) -> int:
+    """Where zeta holds tanh(f1), the head's first contact entry (zeta_15 for 4 links): the first contact feature."""
+    return observation_size(n_links) - contact_features(n_links)
+
+
 def observation_size(n_links: int) -> int:
     return 4 + n_links + c1_feedback_size(n_links) + contact_features(n_links)
 

@@ -12,7 +12,7 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import nn
 from torchrl.modules import IndependentNormal, NormalParamExtractor, ProbabilisticActor, ValueOperator
 
-from snakerl.env.snake_env import contact_features, observation_mirror, observation_scale, observation_size
+from snakerl.env.snake_env import head_contact_index, observation_mirror, observation_scale, observation_size
 from snakerl.policies.c1 import INITIAL_MEAN_SCALE
 from snakerl.policies.networks import MirrorSymmetric, SelectFeatures, scaled_mlp
 
@@ -29,7 +29,7 @@ def make_r2(n_links: int, hidden: int, layers: int, init_std: float, mirror: boo
     ``reflex_gain``: the head link's mean gets ``ContactReflex``'s learnable term k (-tanh f1), k starting there.
     """
     scale, size = observation_scale(n_links), observation_size(n_links)
-    index = torch.arange(size - contact_features(n_links) if inputs == "contact" else 0, size)
+    index = torch.arange(head_contact_index(n_links) if inputs == "contact" else 0, size)
     body = scaled_mlp(scale[index], 2 * n_links, hidden, layers)
     critic_net = scaled_mlp(scale, 1, hidden, layers)
     with torch.no_grad():  # a2 starts near 0 (u2 = 0.5): a random R2 must not bias the gait by itself
@@ -42,7 +42,7 @@ def make_r2(n_links: int, hidden: int, layers: int, init_std: float, mirror: boo
         body = MirrorSymmetric(body, reflection, torch.cat((-torch.ones(n_links), torch.ones(n_links))))
         critic_net = MirrorSymmetric(critic_net, reflection, torch.ones(1))
     if reflex_gain is not None:
-        body = ContactReflex(body, size - contact_features(n_links), reflex_gain)
+        body = ContactReflex(body, head_contact_index(n_links), reflex_gain)
     net = nn.Sequential(body, NormalParamExtractor(scale_mapping=f"biased_softplus_{init_std}"))
     module = TensorDictModule(net, in_keys=["observation"], out_keys=["r2_loc", "r2_scale"])
     actor = ProbabilisticActor(module, in_keys={"loc": "r2_loc", "scale": "r2_scale"}, out_keys=["r2_action"],
@@ -99,9 +99,8 @@ class ReflexR2(TensorDictModuleBase):
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         obs = td.get("observation")
-        n = td.get("c1_action").shape[-1]
-        contact_start = observation_size(n) - contact_features(n)  # zeta_15 for 4 links: tanh(f1)
-        signal = -obs[..., contact_start] if self.source == "contact" else torch.sin(obs[..., -1])
+        f1 = obs[..., head_contact_index(td.get("c1_action").shape[-1])]
+        signal = -f1 if self.source == "contact" else torch.sin(obs[..., -1])
         a2 = self.base(td).get("r2_action").clone() if self.base is not None else torch.zeros_like(td.get("c1_action"))
         a2[..., : self.links] += self.gain * signal.unsqueeze(-1)
         td.set("r2_action", a2)
