@@ -185,9 +185,10 @@ class RewardConfig:
     k_att: float = 1.0
     k_rep: float = 1.0e-6
     rho_0: float = 0.06
+    w_fail: float = 0.0  # paid (negated) on the step a task fails by starvation or missing; the paper pays none
 
     def __post_init__(self) -> None:
-        for name in ("w_goal", "w_att", "w_rep", "k_att", "k_rep"):
+        for name in ("w_goal", "w_att", "w_rep", "k_att", "k_rep", "w_fail"):
             _non_negative(f"env.reward.{name}", getattr(self, name))
         _positive("env.reward.rho_0", self.rho_0)
 

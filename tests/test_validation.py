@@ -56,6 +56,7 @@ CASES = [
     ("hidden_0", "train.py", [*TRAIN, "controller.hidden=0"], "controller.hidden"),
     ("init_log_std_inf", "train.py", [*TRAIN, "controller.init_log_std=inf"], "controller.init_log_std"),
     ("goal_level_9", "train.py", [*TRAIN, "env.goal.level=9"], "env.goal.level"),
+    ("w_fail_negative", "train.py", [*TRAIN, "env.reward.w_fail=-1"], "env.reward.w_fail"),
     ("run_dir_file", "train.py", [*TRAIN, "run_dir={file}"], "run_dir"),
     ("run_dir_busy", "train.py", [*TRAIN, "run_dir={busy}"], "pid {pid}"),
     ("resume_other_seed", "train.py", [*TRAIN, "run_dir={used}", "seed=1"], "seed (0 -> 1)"),

@@ -88,6 +88,8 @@ reward:                 # R = w_goal R_goal + w_att R_att + w_rep R_rep. ASSUMPT
   k_att: 1.0
   k_rep: 1.0e-6
   rho_0: 0.06           # m from the cylinder surface
+  w_fail: 0.0           # NOT the paper's: charged on the step a task fails (starvation or missing). The paper
+                        # pays nothing for a failure (the goal is re-sampled), so 0 keeps its reward
 
 event:
   detection_distance: 0.08   # D, m from the head to the nearest cylinder surface. ASSUMPTION

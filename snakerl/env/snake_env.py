@@ -39,7 +39,7 @@ DTYPE = torch.float32
 FLAG_KEYS = ("event", "jammed", "goal_reached", "diverged", "head_contact")
 VECTOR_KEYS = ("observation", "state", "contact_force", "obstacle", "curvature", "cpg_output", "head_position",
                "head_velocity", "velocity", "goal_velocity", "goal_position", "tonic_input", "kf", "r_goal", "r_att",
-               "r_rep")
+               "r_rep", "r_fail")
 
 
 def c1_feedback_size(n_links: int) -> int:
@@ -132,7 +132,8 @@ class SnakeEnv(EnvBase):
             self.action_spec = Bounded(low=-1.0, high=1.0, shape=(*b, n), dtype=DTYPE)
         sizes = {"observation": observation_size(n), "state": 4 + n, "contact_force": 2 * (n + 1), "obstacle": 2,
                  "curvature": n, "cpg_output": n, "head_position": 2, "head_velocity": 2, "velocity": 2,
-                 "goal_velocity": 1, "goal_position": 2, "tonic_input": n, "kf": 1, "r_goal": 1, "r_att": 1, "r_rep": 1}
+                 "goal_velocity": 1, "goal_position": 2, "tonic_input": n, "kf": 1, "r_goal": 1, "r_att": 1, "r_rep": 1,
+                 "r_fail": 1}
         spec = {k: Unbounded(shape=(*b, sizes[k]), dtype=DTYPE) for k in VECTOR_KEYS}
         spec.update({k: Binary(n=1, shape=(*b, 1), dtype=torch.bool) for k in FLAG_KEYS})
         spec["failure"] = Categorical(3, shape=(*b, 1), dtype=torch.int64)
@@ -241,7 +242,7 @@ class SnakeEnv(EnvBase):
                             zeros, np.zeros((N, 2)))
         out["velocity"], out["goal_velocity"], out["head_contact"] = np.zeros((N, 2)), zeros, no
         out.update(self._flags(no, no, np.zeros(N, dtype=np.int64), no))
-        out.update({"r_goal": zeros, "r_att": zeros, "r_rep": zeros,
+        out.update({"r_goal": zeros, "r_att": zeros, "r_rep": zeros, "r_fail": zeros,
                     "tonic_input": np.full((self.num_envs, self.n), 0.5),
                     "kf": np.full((self.num_envs, 1), self.cfg.cpg.kf_max)})
         done = torch.zeros(self.num_envs, 1, dtype=torch.bool)
@@ -303,6 +304,8 @@ class SnakeEnv(EnvBase):
         head_contact = touch[:, :4].sum(axis=1) > 0
         goal_velocity = (velocity * to_goal).sum(1)
         jammed, failure = update_rules(self.cfg, self.task, head_contact, speed, goal_velocity, reached)
+        r_fail = apf.failure_penalty(self.cfg.reward, failure != FAILURE_NONE)
+        total = total + r_fail
         self.task.steps += 1
         truncated = self.task.steps >= self.cfg.episode_steps
 
@@ -317,7 +320,7 @@ class SnakeEnv(EnvBase):
         out = self._observe(touch, curvature_rad, psi_end, rho_dot, theta_dot, head_velocity)
         out["velocity"], out["goal_velocity"], out["head_contact"] = velocity, goal_velocity, head_contact
         out.update(self._flags(jammed, reached, failure, diverged))
-        out.update({"r_goal": r_goal, "r_att": r_att, "r_rep": r_rep, "tonic_input": u_e, "kf": kf})
+        out.update({"r_goal": r_goal, "r_att": r_att, "r_rep": r_rep, "r_fail": r_fail, "tonic_input": u_e, "kf": kf})
         out["reward"] = total
         done = torch.from_numpy(truncated).unsqueeze(-1)
         return self._to_tensordict(out, done=done, terminated=torch.zeros_like(done), truncated=done.clone())
