@@ -8,8 +8,8 @@
 Reads each directory's ``metrics.json`` (written by ``evaluate.py``) and prints a markdown table: what each
 fictitious-play variant bought, in the terms issue "make R2 learn" is judged by. A difference the run did not
 evaluate (say, no single player) is shown as "-". With ``--training``, the training side instead, per seed
-directory: where Fig. 8's curves end (``fig8_fictitious_play.json``) and Algorithm 1's V^i
-(``fictitious_play/fictitious_play.json``). With ``--seeds``, every controller's success rate per seed. With
+directory: where Fig. 8's curves end (``fig8_fictitious_play.json``), the share of training tasks that failed
+there and Algorithm 1's V^i (``fictitious_play/fictitious_play.json``). With ``--seeds``, every controller's success rate per seed. With
 ``--pretrain``, where each seed's C1 pretraining ended (``pretrain/curves.csv``; no evaluation needed): reward,
 speed and option use over the last 100k env steps, and when the curriculum reached its last accepting radius.
 """
@@ -17,6 +17,7 @@ speed and option use over the last 100k env steps, and when the curriculum reach
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import sys
 from pathlib import Path
@@ -44,6 +45,18 @@ def row(run: Path) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+def failed_share(curves: Path, window: int = 100_000) -> tuple[float, int] | None:
+    """(share of the tasks ended by starvation or missing, tasks ended) over a stage's last ``window`` env steps of
+    training, from ``curves.csv``'s per-batch success rate and tasks ended; None without the file."""
+    if not curves.is_file():
+        return None
+    rows = list(csv.DictReader(curves.open()))
+    last = float(rows[-1]["frames"])
+    ended = np.array([float(r["tasks_ended"]) for r in rows if float(r["frames"]) > last - window])
+    success = np.array([float(r["success_rate"] or 0.0) for r in rows if float(r["frames"]) > last - window])
+    return float(((1.0 - success) * ended).sum() / max(ended.sum(), 1.0)), int(ended.sum())
+
+
 def training_lines(run: Path) -> list[str]:
     """Fig. 8's curve ends as a table, then one line of V^i per seed directory of ``run`` (``run`` itself where it
     is one run, e.g. a probe)."""
@@ -60,6 +73,12 @@ def training_lines(run: Path) -> list[str]:
         lines.append(f"| {seed.name} (env steps {int(start)}-{int(end)}) | {fp['mean']:.1f} +- {fp['sem']:.1f} | "
                      f"{sp['mean']:.1f} +- {sp['sem']:.1f} | {diff['mean']:+.1f} +- {diff['sem']:.1f} | "
                      + (f"{first['mean']:.1f} +- {first['sem']:.1f} |" if first else "- |"))
+    lines += ["", "| failed share of the training tasks ended in the last 100k env steps | fictitious play | single player |",
+              "|---|---|---|"]
+    for seed in seeds:
+        shares = [failed_share(seed / stage / "curves.csv") for stage in ("fictitious_play", "single_player")]
+        lines.append(f"| {seed.name} | " + " | ".join("-" if s is None else f"{s[0]:.3f} ({s[1]} tasks)"
+                                                       for s in shares) + " |")
     lines.append("")
     for seed in seeds:
         summary = json.loads((seed / "fictitious_play" / "fictitious_play.json").read_text())

@@ -265,9 +265,13 @@ def test_compare_runs_training_reads_each_seeds_curve_ends_and_values(tmp_path):
          "fictitious_play_minus_single_player": {"mean": -10.0, "sem": 3.0}}))
     (seed / "fictitious_play" / "fictitious_play.json").write_text(json.dumps(
         {"V": [100.0, 120.5], "V_sem": [1.0, 2.0], "converged": False, "frames": 4096}))
+    # batches at 50k (outside the last 100k env steps), 150k and 200k: 10 tasks at 0.9, 30 at 0.5 count
+    (seed / "fictitious_play" / "curves.csv").write_text(
+        "frames,success_rate,tasks_ended\n50000,0.0,99\n150000,0.9,10\n200000,0.5,30\n")
     done = _run(sys.executable, "experiments/compare_runs.py", "--training", str(tmp_path / "run"))
     assert done.returncode == 0, done.stderr
     assert "| seed0 (env steps 100-200) | 250.0 +- 2.0 | 260.0 +- 2.0 | -10.0 +- 3.0 | - |" in done.stdout
+    assert "| seed0 | 0.400 (40 tasks) | - |" in done.stdout  # (1 + 15) failed of 40; no single player
     assert "- seed0: V = 100.0 +- 1.0, 120.5 +- 2.0; converged False, 4,096 env steps" in done.stdout
     (seed / "metrics.json").write_text("{}")  # one run on its own (a probe directory) reads the same
     alone = _run(sys.executable, "experiments/compare_runs.py", "--training", str(seed))

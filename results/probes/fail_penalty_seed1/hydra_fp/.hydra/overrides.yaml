@@ -1,0 +1,7 @@
+- stage=fictitious_play
+- seed=1
+- run_dir=results/probes/fail_penalty_seed1
+- env.reward.w_fail=18
+- controller.r2_reflex_gain=null
+- env.num_threads=1
+- resume=force
