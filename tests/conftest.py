@@ -72,6 +72,14 @@ def drive_fixture():
 SMOKE_PIPELINE = ("budget=smoke", "algo.fp.epsilon=0")  # epsilon 0: fictitious play runs both rounds (R1, C2)
 
 
+def pytest_collection_modifyitems(items):
+    """Under pytest-xdist (``--dist loadgroup``) a file's tests run on one worker, so its module fixtures are
+    built once, and every test that reads ``smoke_pipeline`` joins one group, so the session fixture is too."""
+    for item in items:
+        shared = "smoke_pipeline" in getattr(item, "fixturenames", ())
+        item.add_marker(pytest.mark.xdist_group("smoke_pipeline" if shared else item.path.stem))
+
+
 @pytest.fixture(scope="session")
 def smoke_pipeline(tmp_path_factory) -> Path:
     """One run of the whole pipeline through the CLI at budget=smoke, shared by the tests that read it."""
