@@ -67,12 +67,13 @@ def training_lines(run: Path) -> list[str]:
              "|---" * 5 + "|"]
     for seed in seeds:
         ends = json.loads((seed / "fig8_fictitious_play.json").read_text())
-        fp, sp, diff = (ends[k] for k in ("fictitious_play", "single_player", "fictitious_play_minus_single_player"))
-        first = ends.get("single_player_evaluation_phase")
+        fp = ends["fictitious_play"]
         start, end = fp["window_env_steps"]
-        lines.append(f"| {seed.name} (env steps {int(start)}-{int(end)}) | {fp['mean']:.1f} +- {fp['sem']:.1f} | "
-                     f"{sp['mean']:.1f} +- {sp['sem']:.1f} | {diff['mean']:+.1f} +- {diff['sem']:.1f} | "
-                     + (f"{first['mean']:.1f} +- {first['sem']:.1f} |" if first else "- |"))
+        cells = [f"{seed.name} (env steps {int(start)}-{int(end)})", f"{fp['mean']:.1f} +- {fp['sem']:.1f}"]
+        for key, sign in (("single_player", ""), ("fictitious_play_minus_single_player", "+"),
+                          ("single_player_evaluation_phase", "")):  # absent where no single player was trained
+            cells.append(f"{ends[key]['mean']:{sign}.1f} +- {ends[key]['sem']:.1f}" if key in ends else "-")
+        lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "| failed share of the training tasks ended in the last 100k env steps | fictitious play | single player |",
               "|---|---|---|"]
     for seed in seeds:

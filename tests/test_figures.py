@@ -277,6 +277,10 @@ def test_compare_runs_training_reads_each_seeds_curve_ends_and_values(tmp_path):
     alone = _run(sys.executable, "experiments/compare_runs.py", "--training", str(seed))
     assert alone.returncode == 0, alone.stderr
     assert "| seed0 (env steps 100-200) | 250.0 +- 2.0 | 260.0 +- 2.0 | -10.0 +- 3.0 | - |" in alone.stdout
+    (seed / "fig8_fictitious_play.json").write_text(json.dumps({"fictitious_play": end}))  # no single player
+    alone = _run(sys.executable, "experiments/compare_runs.py", "--training", str(seed))
+    assert alone.returncode == 0, alone.stderr
+    assert "| seed0 (env steps 100-200) | 250.0 +- 2.0 | - | - | - |" in alone.stdout
 
 
 def test_compare_runs_seeds_prints_each_controllers_success_per_seed(tmp_path):
