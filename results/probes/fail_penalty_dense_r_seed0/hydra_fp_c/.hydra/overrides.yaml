@@ -1,0 +1,9 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/fail_penalty_dense_r_seed0
+- env.reward.w_fail=18
+- algo.fp.max_rounds=2
+- algo.fp.epsilon=0
+- controller.r2_reflex_gain=null
+- env.num_threads=1
+- resume=force

@@ -1,0 +1,10 @@
+- stage=fictitious_play
+- seed=1
+- run_dir=results/probes/fail_penalty_dense_r_seed1
+- env.reward.w_fail=18
+- env.obstacles.rows=5
+- env.obstacles.cols=6
+- algo.fp.max_rounds=1
+- controller.r2_reflex_gain=null
+- env.num_threads=1
+- resume=force
