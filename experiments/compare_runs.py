@@ -9,9 +9,10 @@ Reads each directory's ``metrics.json`` (written by ``evaluate.py``) and prints 
 fictitious-play variant bought, in the terms issue "make R2 learn" is judged by. A difference the run did not
 evaluate (say, no single player) is shown as "-". With ``--training``, the training side instead, per seed
 directory: where Fig. 8's curves end (``fig8_fictitious_play.json``), the share of training tasks that failed
-there and Algorithm 1's V^i (``fictitious_play/fictitious_play.json``). With ``--seeds``, every controller's success rate per seed. With
-``--pretrain``, where each seed's C1 pretraining ended (``pretrain/curves.csv``; no evaluation needed): reward,
-speed and option use over the last 100k env steps, and when the curriculum reached its last accepting radius.
+there and Algorithm 1's V^i (``fictitious_play/fictitious_play.json``). With ``--seeds``, every controller's
+success rate per seed. With ``--pretrain``, where each seed's C1 pretraining ended (``pretrain/curves.csv``; no
+evaluation needed): reward, speed and option use over the last 100k env steps, and when the curriculum reached its
+last accepting radius.
 """
 
 from __future__ import annotations
@@ -51,9 +52,9 @@ def failed_share(curves: Path, window: int = 100_000) -> tuple[float, int] | Non
     if not curves.is_file():
         return None
     rows = list(csv.DictReader(curves.open()))
-    last = float(rows[-1]["frames"])
-    ended = np.array([float(r["tasks_ended"]) for r in rows if float(r["frames"]) > last - window])
-    success = np.array([float(r["success_rate"] or 0.0) for r in rows if float(r["frames"]) > last - window])
+    rows = [r for r in rows if float(r["frames"]) > float(rows[-1]["frames"]) - window]
+    ended = np.array([float(r["tasks_ended"]) for r in rows])
+    success = np.array([float(r["success_rate"] or 0.0) for r in rows])
     return float(((1.0 - success) * ended).sum() / max(ended.sum(), 1.0)), int(ended.sum())
 
 
