@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/fail_penalty_reflex_seed0
+- env.reward.w_fail=18
+- env.num_threads=1
+- resume=force
