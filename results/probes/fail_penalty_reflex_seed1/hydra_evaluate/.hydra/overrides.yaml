@@ -1,0 +1,4 @@
+- run_dir=results/probes/fail_penalty_reflex_seed1
+- tests=50
+- seed=8200
+- env.num_threads=1
