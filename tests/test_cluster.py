@@ -30,7 +30,7 @@ def cli_env(**extra: str) -> dict:
 
 def run(cmd: list[str], cwd: Path, timeout: float = 400, **env: str) -> subprocess.CompletedProcess:
     done = subprocess.run(cmd, cwd=cwd, env=cli_env(**env), capture_output=True, text=True, timeout=timeout)
-    assert done.returncode == 0, (done.stdout[-2000:], done.stderr[-4000:])
+    assert done.returncode == 0, (done.returncode, done.stdout[-2000:], done.stderr[:2000], done.stderr[-4000:])
     return done
 
 

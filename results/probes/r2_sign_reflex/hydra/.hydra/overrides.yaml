@@ -1,0 +1,5 @@
+- run_dir=results/paper
+- out=results/probes/r2_sign_reflex
+- tests=100
+- seed=8400
+- env.num_threads=2
