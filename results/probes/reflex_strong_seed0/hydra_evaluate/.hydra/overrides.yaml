@@ -1,0 +1,5 @@
+- run_dir=results/probes/reflex_strong_seed0
+- tests=50
+- seed=8200
+- env.num_threads=1
+- controller.r2_reflex_gain=-3.0

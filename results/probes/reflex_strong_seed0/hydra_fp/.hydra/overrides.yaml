@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/reflex_strong_seed0
+- controller.r2_reflex_gain=-3.0
+- env.num_threads=1
+- resume=force

@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=1
+- run_dir=results/probes/reflex_strong_seed1
+- controller.r2_reflex_gain=-3.0
+- env.num_threads=1
+- resume=force
