@@ -113,6 +113,21 @@ RAY = ("stage=pretrain", "budget=smoke", "collector=ray", "collector.workers=2",
 FRAMES, ITERATIONS = 512, 2  # budget=smoke: pretrain_frames / frames_per_batch, a checkpoint after each
 
 
+def test_ray_weight_sync_rendezvous_waits_longer_than_torchrl_s_60_s():
+    """snakerl.training.collectors lengthens torchrl's fixed rendezvous timeout (a run resumed on a loaded
+    machine stopped with a DistStoreError after its 60 s); the constant must still be the one torchrl's
+    Ray weight sync reads, or the longer wait would silently do nothing."""
+    import inspect
+
+    from torchrl.weight_update import _ray
+
+    from snakerl.training.collectors import WEIGHT_SYNC_TIMEOUT
+
+    assert _ray._DIST_TIMEOUT == WEIGHT_SYNC_TIMEOUT and WEIGHT_SYNC_TIMEOUT.total_seconds() > 60
+    source = inspect.getsource(_ray.RayWeightSyncScheme) + inspect.getsource(_ray.RayTransport)
+    assert source.count("_DIST_TIMEOUT") >= 4  # both sides' TCPStore and ProcessGroupGloo
+
+
 def test_ray_collection_writes_checkpoint_and_curves_and_resumes_after_a_kill(tmp_path):
     """pretrain with 2 Ray workers: SIGKILLed after its first checkpoint, started again with the same run_dir,
     it resumes from the checkpoint and ends with every iteration and frame (not bit-identical: see

@@ -28,6 +28,7 @@ from __future__ import annotations
 import atexit
 import os
 from dataclasses import astuple, replace
+from datetime import timedelta
 from pathlib import Path
 from typing import Iterator
 
@@ -36,10 +37,18 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
+from torchrl.weight_update import _ray as _ray_weight_sync
 
 from snakerl.config import CollectorConfig, ConfigError, EnvConfig
 
 PACKAGE_DIR = Path(__file__).resolve().parent.parent  # .../snakerl, shipped to the Ray workers
+
+# torchrl's Ray weight sync gives its torch.distributed rendezvous a fixed 60 s (``_DIST_TIMEOUT``, not a
+# parameter), and the rendezvous waits on a ConnectionInfo actor that needs a fresh Ray worker process: on two
+# cores shared with other jobs, starting one took longer and the run stopped with a DistStoreError. This module is
+# imported by the driver and by every worker (SegmentCollector lives here), so both sides get the longer wait.
+WEIGHT_SYNC_TIMEOUT = timedelta(minutes=10)
+_ray_weight_sync._DIST_TIMEOUT = WEIGHT_SYNC_TIMEOUT
 
 
 def make_collector(cfg: CollectorConfig | None, env, policy, frames_per_batch: int, total_frames: int,
