@@ -1,0 +1,5 @@
+- run_dir=results/probes/c_short_seed0
+- tests=50
+- seed=8200
+- env.num_threads=1
+- algo.fp.phase_budget_frames=[450000,150000]

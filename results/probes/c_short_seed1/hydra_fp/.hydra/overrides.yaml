@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=1
+- run_dir=results/probes/c_short_seed1
+- algo.fp.phase_budget_frames=[450000,150000]
+- env.num_threads=1
+- resume=force
