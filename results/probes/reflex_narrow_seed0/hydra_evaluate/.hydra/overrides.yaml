@@ -1,0 +1,5 @@
+- run_dir=results/probes/reflex_narrow_seed0
+- tests=50
+- seed=8200
+- env.num_threads=1
+- controller.r2_init_log_std=-2.0

@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/reflex_narrow_seed0
+- controller.r2_init_log_std=-2.0
+- env.num_threads=1
+- resume=force
