@@ -153,6 +153,12 @@ def main(argv: list[str]) -> None:
     for run in runs:
         if not (run / "metrics.json").is_file():
             parser.error(f"{run} is invalid: allowed a directory with the metrics.json of evaluate.py")
+    if args.seeds:
+        for run in runs:
+            controllers = json.loads((run / "metrics.json").read_text()).get("controllers", {})
+            if not all("seeds" in c for c in controllers.values()):
+                parser.error(f"--seeds: {run} is one run (its metrics.json has no per-seed rows): allowed a run "
+                             "directory of several seedS/ directories, evaluated together")
     if args.training or args.seeds:
         for run in runs:
             print("\n".join(training_lines(run) if args.training else seed_lines(run)))

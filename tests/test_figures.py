@@ -293,6 +293,11 @@ def test_compare_runs_seeds_prints_each_controllers_success_per_seed(tmp_path):
     assert "| Success rate per seed | seed 0 | seed 1 | std |" in done.stdout
     assert "| vanilla_ppo | 0.90 | 0.70 | 0.100 |" in done.stdout
     assert "| head u2 split, f1 < 0 minus f1 > 0 | +0.150 | - | |" in done.stdout  # seed 1 has no R2 response
+    one = tmp_path / "probe"  # a single run's metrics.json has no per-seed rows: a short error, not a traceback
+    one.mkdir()
+    (one / "metrics.json").write_text(json.dumps({"controllers": {"vanilla_ppo": {"success_rate": 0.9}}}))
+    refused = _run(sys.executable, "experiments/compare_runs.py", "--seeds", str(one))
+    assert refused.returncode == 2 and "--seeds" in refused.stderr and "Traceback" not in refused.stderr
 
 
 def test_contact_exposure_counts_running_steps_only(smoke_pipeline, tmp_path):
