@@ -1,0 +1,5 @@
+- run_dir=results/paper_narrow
+- tests=100
+- seed=0
+- env.num_threads=2
+- controller.r2_init_log_std=-2.0

@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=2
+- run_dir=results/probes/reflex_narrow_seed2
+- controller.r2_init_log_std=-2.0
+- env.num_threads=1
+- resume=force
