@@ -1,0 +1,5 @@
+- run_dir=results/paper
+- tests=100
+- seed=0
+- env.num_threads=2
+- out=results/paper/reeval_xeon
