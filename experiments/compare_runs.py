@@ -3,6 +3,7 @@
     python experiments/compare_runs.py results/fp_sampling results/fp_rounds4 results/paper
     python experiments/compare_runs.py --training results/paper
     python experiments/compare_runs.py --seeds results/paper
+    python experiments/compare_runs.py --spread results/paper results/extra_seeds
     python experiments/compare_runs.py --pretrain results/paper results/c1_floor
 
 Reads each directory's ``metrics.json`` (written by ``evaluate.py``) and prints a markdown table: what each
@@ -10,7 +11,8 @@ fictitious-play variant bought, in the terms issue "make R2 learn" is judged by.
 evaluate (say, no single player) is shown as "-". With ``--training``, the training side instead, per seed
 directory: where Fig. 8's curves end (``fig8_fictitious_play.json``), the share of training tasks that failed
 there and Algorithm 1's V^i (``fictitious_play/fictitious_play.json``). With ``--seeds``, every controller's
-success rate per seed. With ``--pretrain``, where each seed's C1 pretraining ended (``pretrain/curves.csv``; no
+success rate per seed. With ``--spread``, every training seed of the runs given in one table, with the mean
+across seeds and its standard error. With ``--pretrain``, where each seed's C1 pretraining ended (``pretrain/curves.csv``; no
 evaluation needed): reward, speed and option use over the last 100k env steps, and when the curriculum reached its
 last accepting radius.
 """
@@ -108,6 +110,50 @@ def seed_lines(run: Path) -> list[str]:
     return lines
 
 
+def _cell(value: float, signed: bool, digits: int = 2) -> str:
+    return "-" if np.isnan(value) else f"{value:{'+' if signed else ''}.{digits}f}"
+
+
+SPREAD_COLUMNS = (("pair", AWARE), ("R2 held at 0.5", "obstacle_aware_r2_neutral"),
+                  ("single player", "single_player_ppoc_cpg"), ("obstacle-free C1", "obstacle_free_ppoc_cpg"),
+                  ("vanilla PPO", "vanilla_ppo"))
+
+
+def spread_lines(runs: list[Path]) -> list[str]:
+    """Every training seed of the runs given (each evaluated on the same tasks), one row each: the controllers'
+    success rates and the pair's lead over R2 held at 0.5 and over the single player; then the mean over the
+    seeds, its standard error across them and their range. How far apart training seeds put R2's share, which
+    the pooled paired intervals (over tasks, the seeds fixed) do not say."""
+    header = [name for name, _ in SPREAD_COLUMNS] + ["pair minus R2 held at 0.5", "pair minus single player"]
+    lines = ["| seed | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
+    values: list[list[float]] = []
+    for run in runs:
+        controllers = json.loads((run / "metrics.json").read_text())["controllers"]
+        for seed in sorted(controllers[AWARE]["seeds"]):
+            rates = [controllers[key]["seeds"][seed]["success_rate"] if key in controllers else np.nan
+                     for _, key in SPREAD_COLUMNS]
+            rates += [rates[0] - rates[1], rates[0] - rates[2]]
+            values.append(rates)
+            lines.append(f"| `{run}` {seed} | " + " | ".join(_cell(v, i >= len(SPREAD_COLUMNS))
+                                                          for i, v in enumerate(rates)) + " |")
+    table = np.array(values)
+    for label, stat in (("mean", lambda c: np.mean(c)), ("standard error across seeds",
+                                                          lambda c: np.std(c, ddof=1) / np.sqrt(len(c))),
+                        ("range", None)):
+        cells = []
+        for i, column in enumerate(table.T):
+            column, signed = column[~np.isnan(column)], i >= len(SPREAD_COLUMNS)
+            if len(column) < 2:
+                cells.append("-")
+            elif stat is None:
+                cells.append(f"{_cell(column.min(), signed)} to {_cell(column.max(), signed)}")
+            else:
+                cells.append(_cell(stat(column), signed and label == "mean", digits=3))
+        counts = sorted({int((~np.isnan(c)).sum()) for c in table.T})
+        lines.append(f"| {label} ({'/'.join(map(str, counts))} seeds) | " + " | ".join(cells) + " |")
+    return lines
+
+
 def pretrain_lines(runs: list[Path]) -> list[str]:
     """One row per seed directory (or run) with a pretrain stage: where C1's pretraining curves end."""
     from snakerl.evaluation.plots import curve_end, read_history  # torch and MuJoCo: only this mode needs them
@@ -141,6 +187,8 @@ def main(argv: list[str]) -> None:
                       help="per seed: Fig. 8's curve ends and Algorithm 1's V^i instead of the evaluation table")
     mode.add_argument("--seeds", action="store_true", help="every controller's success rate per seed instead")
     mode.add_argument("--pretrain", action="store_true", help="where each seed's C1 pretraining ended instead")
+    mode.add_argument("--spread", action="store_true",
+                      help="every training seed of the runs given, with the mean and its standard error across seeds")
     args = parser.parse_args(argv)
     runs = args.runs
     if args.pretrain:
@@ -153,12 +201,15 @@ def main(argv: list[str]) -> None:
     for run in runs:
         if not (run / "metrics.json").is_file():
             parser.error(f"{run} is invalid: allowed a directory with the metrics.json of evaluate.py")
-    if args.seeds:
+    if args.seeds or args.spread:
         for run in runs:
             controllers = json.loads((run / "metrics.json").read_text()).get("controllers", {})
             if not all("seeds" in c for c in controllers.values()):
-                parser.error(f"--seeds: {run} is one run (its metrics.json has no per-seed rows): allowed a run "
+                parser.error(f"--{'seeds' if args.seeds else 'spread'}: {run} is one run (its metrics.json has no per-seed rows): allowed a run "
                              "directory of several seedS/ directories, evaluated together")
+    if args.spread:
+        print("\n".join(spread_lines(runs)))
+        return
     if args.training or args.seeds:
         for run in runs:
             print("\n".join(training_lines(run) if args.training else seed_lines(run)))

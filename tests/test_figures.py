@@ -300,6 +300,28 @@ def test_compare_runs_seeds_prints_each_controllers_success_per_seed(tmp_path):
     assert refused.returncode == 2 and "--seeds" in refused.stderr and "Traceback" not in refused.stderr
 
 
+def test_compare_runs_spread_lists_every_training_seed_with_mean_and_standard_error(tmp_path):
+    """Two runs on the same tasks, one without vanilla PPO: a row per seed, then the mean over the seeds, the
+    standard error across them (ddof 1) and the range; a column a run lacks counts only the seeds that have it."""
+    def controller(rates):
+        return {"seeds": {f"seed{i}": {"success_rate": r} for i, r in enumerate(rates)}}
+    for name, pair, neutral, vanilla in (("a", [0.9, 1.0], [0.8, 0.9], [0.7, 0.7]), ("b", [0.8], [0.8], None)):
+        controllers = {"obstacle_aware_ppoc_cpg": controller(pair), "obstacle_aware_r2_neutral": controller(neutral),
+                       "single_player_ppoc_cpg": controller(neutral), "obstacle_free_ppoc_cpg": controller(neutral)}
+        if vanilla:
+            controllers["vanilla_ppo"] = controller(vanilla)
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "metrics.json").write_text(json.dumps({"controllers": controllers}))
+    done = _run(sys.executable, "experiments/compare_runs.py", "--spread", str(tmp_path / "a"), str(tmp_path / "b"))
+    assert done.returncode == 0, done.stderr
+    assert f"| `{tmp_path / 'b'}` seed0 | 0.80 | 0.80 | 0.80 | 0.80 | - | +0.00 | +0.00 |" in done.stdout
+    assert "| mean (2/3 seeds) | 0.900 | 0.833 | 0.833 | 0.833 | 0.700 | +0.067 | +0.067 |" in done.stdout
+    pair, rest, lead = (np.std(v, ddof=1) / np.sqrt(3) for v in ([0.9, 1.0, 0.8], [0.8, 0.9, 0.8], [0.1, 0.1, 0.0]))
+    assert (f"| standard error across seeds (2/3 seeds) | {pair:.3f} | {rest:.3f} | {rest:.3f} | {rest:.3f} | 0.000 | "
+            f"{lead:.3f} | {lead:.3f} |") in done.stdout
+    assert "| range (2/3 seeds) | 0.80 to 1.00 |" in done.stdout and "| +0.00 to +0.10 |" in done.stdout
+
+
 def test_contact_exposure_counts_running_steps_only(smoke_pipeline, tmp_path):
     """Shares count only the still-running steps (a head contact is f's first two components); the head speed
     comes from consecutive positions; on the smoke run every paper row of the run gets a line."""
