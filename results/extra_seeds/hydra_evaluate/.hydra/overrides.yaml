@@ -1,0 +1,4 @@
+- run_dir=results/extra_seeds
+- tests=100
+- seed=0
+- env.num_threads=2

@@ -1,0 +1,4 @@
+- stage=pretrain
+- seed=3
+- run_dir=results/extra_seeds/seed3
+- env.num_threads=1

@@ -1,0 +1,4 @@
+- stage=vanilla
+- seed=4
+- run_dir=results/extra_seeds/seed4
+- env.num_threads=1
