@@ -137,20 +137,15 @@ def spread_lines(runs: list[Path]) -> list[str]:
             lines.append(f"| `{run}` {seed} | " + " | ".join(_cell(v, i >= len(SPREAD_COLUMNS))
                                                           for i, v in enumerate(rates)) + " |")
     table = np.array(values)
-    for label, stat in (("mean", lambda c: np.mean(c)), ("standard error across seeds",
-                                                          lambda c: np.std(c, ddof=1) / np.sqrt(len(c))),
-                        ("range", None)):
-        cells = []
-        for i, column in enumerate(table.T):
-            column, signed = column[~np.isnan(column)], i >= len(SPREAD_COLUMNS)
-            if len(column) < 2:
-                cells.append("-")
-            elif stat is None:
-                cells.append(f"{_cell(column.min(), signed)} to {_cell(column.max(), signed)}")
-            else:
-                cells.append(_cell(stat(column), signed and label == "mean", digits=3))
-        counts = sorted({int((~np.isnan(c)).sum()) for c in table.T})
-        lines.append(f"| {label} ({'/'.join(map(str, counts))} seeds) | " + " | ".join(cells) + " |")
+    columns = [c[~np.isnan(c)] for c in table.T]  # a controller a run lacks counts only the seeds that have it
+    signed = [i >= len(SPREAD_COLUMNS) for i in range(len(columns))]  # the two differences
+    counts = "/".join(map(str, sorted({len(c) for c in columns})))
+    summaries = (("mean", lambda c, sign: _cell(c.mean(), sign, digits=3)),
+                 ("standard error across seeds", lambda c, sign: _cell(c.std(ddof=1) / np.sqrt(len(c)), False, 3)),
+                 ("range", lambda c, sign: f"{_cell(c.min(), sign)} to {_cell(c.max(), sign)}"))
+    for label, summary in summaries:
+        cells = [summary(c, sign) if len(c) >= 2 else "-" for c, sign in zip(columns, signed)]
+        lines.append(f"| {label} ({counts} seeds) | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -205,8 +200,8 @@ def main(argv: list[str]) -> None:
         for run in runs:
             controllers = json.loads((run / "metrics.json").read_text()).get("controllers", {})
             if not all("seeds" in c for c in controllers.values()):
-                parser.error(f"--{'seeds' if args.seeds else 'spread'}: {run} is one run (its metrics.json has no per-seed rows): allowed a run "
-                             "directory of several seedS/ directories, evaluated together")
+                parser.error(f"--{'seeds' if args.seeds else 'spread'}: {run} is one run (its metrics.json has no "
+                             "per-seed rows): allowed a run directory of several seedS/ directories, evaluated together")
     if args.spread:
         print("\n".join(spread_lines(runs)))
         return
