@@ -1,0 +1,7 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/mix_w07_seed0
+- controller.mixing.w1=0.3
+- controller.mixing.w2=0.7
+- env.num_threads=1
+- resume=force

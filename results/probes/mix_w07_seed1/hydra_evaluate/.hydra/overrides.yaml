@@ -1,0 +1,6 @@
+- run_dir=results/probes/mix_w07_seed1
+- tests=50
+- seed=8200
+- env.num_threads=1
+- controller.mixing.w1=0.3
+- controller.mixing.w2=0.7
