@@ -1,0 +1,6 @@
+- run_dir=results/paper_mix_w07
+- tests=100
+- seed=0
+- env.num_threads=2
+- controller.mixing.w1=0.3
+- controller.mixing.w2=0.7

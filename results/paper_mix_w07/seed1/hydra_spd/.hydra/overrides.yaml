@@ -1,0 +1,7 @@
+- stage=single_player_damped
+- seed=1
+- run_dir=results/paper_mix_w07/seed1
+- controller.mixing.w1=0.3
+- controller.mixing.w2=0.7
+- env.num_threads=1
+- resume=force
