@@ -1,0 +1,7 @@
+- run_dir=results/paper_mix_w07
+- tests=300
+- seed=1
+- env.num_threads=2
+- controller.mixing.w1=0.3
+- controller.mixing.w2=0.7
+- out=results/paper_mix_w07/eval_seed1_300
