@@ -12,9 +12,9 @@ evaluate (say, no single player) is shown as "-". With ``--training``, the train
 directory: where Fig. 8's curves end (``fig8_fictitious_play.json``), the share of training tasks that failed
 there and Algorithm 1's V^i (``fictitious_play/fictitious_play.json``). With ``--seeds``, every controller's
 success rate per seed. With ``--spread``, every training seed of the runs given in one table, with the mean
-across seeds and its standard error. With ``--pretrain``, where each seed's C1 pretraining ended (``pretrain/curves.csv``; no
-evaluation needed): reward, speed and option use over the last 100k env steps, and when the curriculum reached its
-last accepting radius.
+across seeds and its standard error. With ``--pretrain``, where each seed's C1 pretraining ended
+(``pretrain/curves.csv``; no evaluation needed): reward, speed and option use over the last 100k env steps, and
+when the curriculum reached its last accepting radius.
 """
 
 from __future__ import annotations
@@ -125,6 +125,7 @@ def spread_lines(runs: list[Path]) -> list[str]:
     seeds, its standard error across them and their range. How far apart training seeds put R2's share, which
     the pooled paired intervals (over tasks, the seeds fixed) do not say."""
     header = [name for name, _ in SPREAD_COLUMNS] + ["pair minus R2 held at 0.5", "pair minus single player"]
+    signed = [i >= len(SPREAD_COLUMNS) for i in range(len(header))]  # the two differences
     lines = ["| seed | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
     values: list[list[float]] = []
     for run in runs:
@@ -134,11 +135,9 @@ def spread_lines(runs: list[Path]) -> list[str]:
                      for _, key in SPREAD_COLUMNS]
             rates += [rates[0] - rates[1], rates[0] - rates[2]]
             values.append(rates)
-            lines.append(f"| `{run}` {seed} | " + " | ".join(_cell(v, i >= len(SPREAD_COLUMNS))
-                                                          for i, v in enumerate(rates)) + " |")
+            lines.append(f"| `{run}` {seed} | " + " | ".join(map(_cell, rates, signed)) + " |")
     table = np.array(values)
     columns = [c[~np.isnan(c)] for c in table.T]  # a controller a run lacks counts only the seeds that have it
-    signed = [i >= len(SPREAD_COLUMNS) for i in range(len(columns))]  # the two differences
     counts = "/".join(map(str, sorted({len(c) for c in columns})))
     summaries = (("mean", lambda c, sign: _cell(c.mean(), sign, digits=3)),
                  ("standard error across seeds", lambda c, sign: _cell(c.std(ddof=1) / np.sqrt(len(c)), False, 3)),
