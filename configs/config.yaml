@@ -1,7 +1,7 @@
 # Root config. `python experiments/train.py` runs the whole pipeline (stage=pipeline) on these defaults.
 defaults:
   - config_schema
-  - env: train          # free | train | test: the scenario the stage runs in (the pipeline picks its own)
+  - env: train          # a YAML of configs/env/: the scenario a single script (evaluate, record) runs in
   - controller: contact_aware   # contact_aware | ppoc_cpg | vanilla_ppo
   - algo: fictitious_play
   - budget: paper       # smoke (tests, minutes) | paper (the committed results)
@@ -9,7 +9,12 @@ defaults:
   - _self_
 
 seed: 0
-stage: pipeline         # pipeline | pretrain | vanilla | fictitious_play | single_player | evaluate
+stage: pipeline         # pipeline | evaluate | a registered stage: pretrain, vanilla, fictitious_play, single_player,
+                        # single_player_damped, train (controller=NAME alone, into train_NAME/)
+scenarios:              # the scenario (a YAML of configs/env/) each role of the pipeline runs in
+  free: free            # pretrain, vanilla
+  train: train          # fictitious_play, single_player(_damped), train
+  test: test            # evaluate
 run_dir: null           # null: Hydra's output directory (outputs/DATE/TIME, or multirun/... per job)
 device: cpu
 

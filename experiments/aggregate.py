@@ -23,15 +23,14 @@ import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from omegaconf import OmegaConf  # noqa: E402
+from omegaconf import OmegaConf
 
-from snakerl.cli import entry, fail  # noqa: E402
-from snakerl.config import ConfigError  # noqa: E402
-from snakerl.evaluation.metrics import COLUMNS, METRICS, PAPER_TABLE_I  # noqa: E402
-from snakerl.evaluation.runner import mean_over_runs  # noqa: E402
-from snakerl.training.checkpoint import write_text_atomic  # noqa: E402
+from snakerl.cli import entry, fail
+from snakerl.config import ConfigError
+from snakerl.evaluation.metrics import COLUMNS, METRICS, PAPER_TABLE_I
+from snakerl.evaluation.runner import mean_over_runs
+from snakerl.training.checkpoint import write_text_atomic
 
 ALIAS = "sweep_dir"
 HYDRA_SUBDIR = ".aggregate"

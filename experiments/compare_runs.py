@@ -27,7 +27,6 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 AWARE = "obstacle_aware_ppoc_cpg"
 DIFFERENCES = ("aware_minus_r2_neutral", "aware_minus_single_player", "aware_minus_single_player_damped")

@@ -11,24 +11,21 @@ file are checked before the first test runs.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from snakerl.cli import entry, env_chosen, output_dir, scenario_envs  # noqa: E402
-from snakerl.config import ConfigError  # noqa: E402
-from snakerl.evaluation.plots import make_figures, snapshot_dirs  # noqa: E402
-from snakerl.evaluation.runner import CONTROLLERS, case_env, controller_policy, evaluate_run, run_dirs  # noqa: E402
-from snakerl.training.stages import FINAL_FILES  # noqa: E402
+from snakerl.cli import entry, env_chosen, output_dir, scenario_envs
+from snakerl.config import ConfigError
+from snakerl.evaluation.plots import make_figures, snapshot_dirs
+from snakerl.evaluation.runner import case_env, cases, controller_policy, evaluate_run, run_dirs
 
 
 def check_networks(cfg, env_cfg, run_dir: Path) -> None:
     """Load every network file the evaluation and the figures will use (a second or two), so that a broken,
     refused or misfitting file stops the script before any test runs."""
     for run in run_dirs(run_dir):
-        for name, case in CONTROLLERS.items():
-            if (run / case.stage / FINAL_FILES[case.networks[0]]).exists():
+        for name, case in cases(cfg).items():
+            if case.trained(run):
                 controller_policy(name, cfg, case_env(name, env_cfg), run)
         for snapshot in snapshot_dirs(run) if env_cfg.scenario == "test" else []:
             controller_policy("obstacle_aware_ppoc_cpg", cfg, env_cfg, run, stage_dir=snapshot)
@@ -41,7 +38,7 @@ def main(cfg, raw):
     out = output_dir("out", cfg.out) if cfg.out else None
     if out is not None and out.resolve() == Path(cfg.run_dir).resolve():
         out = None  # out=run_dir: the run's own figures, under their own names
-    env_cfg = cfg.env if env_chosen() else scenario_envs()["test"]
+    env_cfg = cfg.env if env_chosen() else scenario_envs(cfg)["test"]
     check_networks(cfg, env_cfg, Path(cfg.run_dir))
     metrics = evaluate_run(cfg, env_cfg, Path(cfg.run_dir))
     if env_cfg.scenario == "test":

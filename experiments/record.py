@@ -8,7 +8,8 @@
 
 With ``run_dir`` (one run, not a sweep) the ``controller`` group picks the trained controller, as Table I
 names them: ``contact_aware`` -> obstacle_aware_ppoc_cpg (``fictitious_play/``), ``ppoc_cpg`` ->
-obstacle_free_ppoc_cpg (``pretrain/``), ``vanilla_ppo`` -> vanilla_ppo (``vanilla/``). It acts
+obstacle_free_ppoc_cpg (``pretrain/``), ``vanilla_ppo`` -> vanilla_ppo (``vanilla/``); any other registered
+controller -> its ``stage=train`` directory (``train_<name>/``), logging what its spec's ``record_keys`` name. It acts
 deterministically, as in evaluation, in the test scenario (or the scenario an explicit ``env=`` names). The
 env is built as ``experiments/evaluate.py`` builds its own: ``tests`` snakes (default 1) from ``seed``, of
 which snake 0 is recorded, so with the same ``tests`` and ``seed`` the first recorded task is evaluation
@@ -25,27 +26,22 @@ has (snakerl.viz.rerun_log), it logs the controller's outputs per step:
 (control steps) to ``budget.eval_max_steps`` (trained) or 600 (gait). Replay with ``rerun FILE.rrd``.
 """
 
-import sys
 from dataclasses import replace
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import torch  # noqa: E402
-from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-import snakerl  # noqa: E402
-from snakerl.cli import entry, env_chosen, output_file, run_dir, scenario_envs  # noqa: E402
-from snakerl.config import ConfigError  # noqa: E402
-from snakerl.evaluation.runner import CONTROLLERS, PAPER_ROWS, case_env, controller_policy, run_dirs  # noqa: E402
-from snakerl.viz import TrajectoryRecorder, open_loop_gait, record_rollout  # noqa: E402
+import snakerl
+from snakerl.cli import entry, env_chosen, output_file, run_dir, scenario_envs
+from snakerl.config import ConfigError
+from snakerl.controllers import spec_of
+from snakerl.evaluation.runner import PAPER_ROWS, ROWS, case_env, controller_policy, run_dirs
+from snakerl.viz import TrajectoryRecorder, open_loop_gait, record_rollout
 
 DEFAULT_STEPS = 600
-TRAINED_NAME = {CONTROLLERS[name].kind: name for name in PAPER_ROWS}  # controller.name -> Table I name
-C1_KEYS = {"c1/option": "option", "c1/termination": "beta", "c1/tonic": "tonic_c1"}
-R2_KEYS = {"r2/trigger": "event", "r2/tonic": "tonic_r2"}
-MIXER_KEYS = {"mixer/tonic": "tonic_mixed"}
-EXTRA_KEYS = {"contact_aware": C1_KEYS | R2_KEYS | MIXER_KEYS, "ppoc_cpg": C1_KEYS | MIXER_KEYS, "vanilla_ppo": {}}
+TRAINED_NAME = {ROWS[name].kind: name for name in PAPER_ROWS}  # controller.name -> Table I name
 
 
 def record_trained(cfg, steps: int) -> Path:
@@ -55,14 +51,14 @@ def record_trained(cfg, steps: int) -> Path:
     runs = run_dirs(run)
     if runs != [run]:
         raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed one run, not a sweep (e.g. {runs[0]})")
-    kind = cfg.controller.name
-    name = TRAINED_NAME[kind]
-    env_cfg = case_env(name, cfg.env if env_chosen() else scenario_envs()["test"])
+    spec = spec_of(cfg.controller)
+    name = TRAINED_NAME.get(cfg.controller.name, cfg.controller.name)  # any other: its stage=train row
+    env_cfg = case_env(name, cfg.env if env_chosen() else scenario_envs(cfg)["test"])
     tests = cfg.tests or 1
     out = output_file("out", cfg.out) if cfg.out else run / f"{name}.rrd"
     policy = controller_policy(name, cfg, env_cfg, run)
     env = snakerl.make_env(replace(env_cfg, episode_steps=steps + 1), num_envs=tests, seed=cfg.seed)
-    extra = EXTRA_KEYS[kind]
+    extra = dict(spec.record_keys or {})
     views = sorted({path.split("/")[0] for path in extra})
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC), \
             TrajectoryRecorder(out, env, extra_views=views) as recorder:

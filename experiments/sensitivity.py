@@ -10,19 +10,17 @@ Each setting is a list of ``env.*`` overrides applied on top of the test scenari
 
 from __future__ import annotations
 
-import sys
 from dataclasses import replace
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hydra import compose  # noqa: E402
-from hydra.core.hydra_config import HydraConfig  # noqa: E402
+from hydra import compose
+from hydra.core.hydra_config import HydraConfig
 
-from snakerl.cli import entry  # noqa: E402
-from snakerl.config import ConfigError, to_object  # noqa: E402
-from snakerl.evaluation.metrics import COLUMNS, METRICS  # noqa: E402
-from snakerl.evaluation.runner import PAPER_ROWS, evaluate_run  # noqa: E402
+from snakerl.cli import entry
+from snakerl.config import ConfigError, to_object
+from snakerl.evaluation.metrics import COLUMNS, METRICS
+from snakerl.evaluation.runner import PAPER_ROWS, evaluate_run
 
 SETTINGS = {  # name -> env overrides; "chosen" is the world configs/env/base.yaml describes, mu_1.0_everywhere the
     # contacts as they were before friction was chosen (MuJoCo's default everywhere)

@@ -46,6 +46,8 @@ def entry(task: Callable[[Config, DictConfig], object]) -> Callable[[], object]:
             return task(cfg, raw)
         except ConfigError as err:
             fail(err)
+        except (HydraException, OmegaConfBaseException) as err:  # a compose inside the task (a scenario role)
+            fail(ConfigError(hydra_message(err)))
         except RunStopped as err:
             fail(err, code=1)
 
@@ -53,7 +55,8 @@ def entry(task: Callable[[Config, DictConfig], object]) -> Callable[[], object]:
 
     @functools.wraps(task)
     def run():
-        user_wants_traceback = "HYDRA_FULL_ERROR" in os.environ
+        asked = os.environ.get("HYDRA_FULL_ERROR")
+        user_wants_traceback = asked == "1"  # as Hydra reads it: only "1" turns full tracebacks on
         os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra raises its errors instead of printing them over many lines
         try:
             return main()
@@ -62,8 +65,10 @@ def entry(task: Callable[[Config, DictConfig], object]) -> Callable[[], object]:
                 raise
             fail(ConfigError(hydra_message(err)))
         finally:
-            if not user_wants_traceback:
+            if asked is None:
                 del os.environ["HYDRA_FULL_ERROR"]
+            else:
+                os.environ["HYDRA_FULL_ERROR"] = asked
 
     return run
 
@@ -94,18 +99,20 @@ def fail(err: Exception, code: int = 2) -> None:
     sys.exit(code)
 
 
-def scenario_envs() -> dict:
-    """EnvConfig of every scenario (free, train, test), each with this run's ``env.*`` overrides applied.
+def scenario_envs(cfg: Config) -> dict:
+    """EnvConfig of every scenario role (free, train, test: ``cfg.scenarios``), each with this run's ``env.*``
+    overrides applied.
 
     Uses Hydra's compose API inside the running app, so a sweep's env overrides reach every stage.
     """
     from hydra import compose
     from hydra.core.hydra_config import HydraConfig
 
-    from snakerl.config import SCENARIOS
+    from snakerl.config import ROLES
 
     overrides = [o for o in HydraConfig.get().overrides.task if o.lstrip("+~").startswith("env.")]
-    return {name: to_object(compose("config", overrides=[f"env={name}", *overrides])).env for name in SCENARIOS}
+    return {role: to_object(compose("config", overrides=[f"env={getattr(cfg.scenarios, role)}", *overrides])).env
+            for role in ROLES}
 
 
 def env_chosen() -> bool:

@@ -16,13 +16,9 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-STAGES = ("pipeline", "pretrain", "vanilla", "fictitious_play", "single_player", "single_player_damped", "evaluate")
-SCENARIOS = ("free", "train", "test")
+ROLES = ("free", "train", "test")  # the scenario roles of the pipeline (ScenariosConfig)
 ACTUATIONS = ("cpg", "direct")
 PLAYERS = ("R2", "C1")
-FP_STOP_RULES = ("interval", "point")
-FROZEN_ACTING = ("sampling", "deterministic")
-JAM_READINGS = ("gait_mean", "contact_speed", "contact_goal_velocity")  # see snakerl.env.task
 DEVICES = ("cpu",)  # the env, the networks and the learners all run on the CPU
 RESUME = ("check", "force")
 MAX_TORQUE = 1.0  # N m: measured, 1 N m already makes 3.5% of random-action steps diverge, 5 N m half of them
@@ -139,19 +135,36 @@ class CPGConfig:
 
 @dataclass
 class ObstacleConfig:
+    """The posts of a task's field; ``layout`` names a layout of snakerl.arenas and the settings it reads."""
+
     enabled: bool = True
-    rows: int = 3
-    cols: int = 3
-    spacing: float = 0.08
+    layout: str = "grid"  # grid | random_posts | corridor (snakerl.arenas.LAYOUTS)
+    rows: int = 3  # grid: rows across the path; corridor: posts per wall
+    cols: int = 3  # grid: posts per row
+    spacing: float = 0.08  # grid: free gap across the path; corridor: along a wall
+    row_spacing: Optional[float] = None  # grid: free gap along the path (null: spacing)
+    count: int = 9  # random_posts: posts
+    min_gap: float = 0.08  # random_posts: least free gap between two posts
+    extent: list[float] = field(default_factory=lambda: [0.6, 0.6])  # random_posts: [along, across] m
+    width: float = 0.3  # corridor: free width between the walls
     radius: float = 0.02
     noise_std: float = 1.0
     noise_clip: float = 0.01
     field_position: float = 0.5
 
     def __post_init__(self) -> None:
+        _check(isinstance(self.layout, str) and self.layout.isidentifier(), "env.obstacles.layout",
+               "a registered layout's name (grid|random_posts|corridor)", self.layout)
         _integer("env.obstacles.rows", self.rows, 1, 100)
         _integer("env.obstacles.cols", self.cols, 1, 100)
+        _integer("env.obstacles.count", self.count, 1, 1000)
         _positive("env.obstacles.spacing", self.spacing)
+        if self.row_spacing is not None:
+            _positive("env.obstacles.row_spacing", self.row_spacing)
+        _non_negative("env.obstacles.min_gap", self.min_gap)
+        _check(len(self.extent) == 2 and all(_finite(v) and v > 0 for v in self.extent), "env.obstacles.extent",
+               "a list of 2 finite numbers > 0 ([along, across] m)", list(self.extent))
+        _positive("env.obstacles.width", self.width)
         _positive("env.obstacles.radius", self.radius)
         _non_negative("env.obstacles.noise_std", self.noise_std)
         _non_negative("env.obstacles.noise_clip", self.noise_clip)
@@ -185,10 +198,9 @@ class RewardConfig:
     k_att: float = 1.0
     k_rep: float = 1.0e-6
     rho_0: float = 0.06
-    w_fail: float = 0.0  # paid (negated) on the step a task fails by starvation or missing; the paper pays none
 
     def __post_init__(self) -> None:
-        for name in ("w_goal", "w_att", "w_rep", "k_att", "k_rep", "w_fail"):
+        for name in ("w_goal", "w_att", "w_rep", "k_att", "k_rep"):
             _non_negative(f"env.reward.{name}", getattr(self, name))
         _positive("env.reward.rho_0", self.rho_0)
 
@@ -207,10 +219,8 @@ class JamConfig:
     jam_time: float = 0.3
     starvation_time: float = 0.9
     missing_steps: int = 60
-    reading: str = "gait_mean"  # which reading of "jammed" the env enforces (JAM_READINGS)
 
     def __post_init__(self) -> None:
-        _check(self.reading in JAM_READINGS, "env.jam.reading", "|".join(JAM_READINGS), self.reading)
         _positive("env.jam.v0", self.v0)
         _positive("env.jam.jam_time", self.jam_time)
         _positive("env.jam.starvation_time", self.starvation_time)
@@ -237,7 +247,8 @@ class EnvConfig:
     jam: JamConfig = field(default_factory=JamConfig)
 
     def __post_init__(self) -> None:
-        _check(self.scenario in SCENARIOS, "env.scenario", "|".join(SCENARIOS), self.scenario)
+        _check(isinstance(self.scenario, str) and self.scenario.isidentifier(), "env.scenario",
+               "the scenario's name (letters, digits, _)", self.scenario)
         _check(self.actuation in ACTUATIONS, "env.actuation", "|".join(ACTUATIONS), self.actuation)
         _positive("env.physics_dt", self.physics_dt)
         _positive("env.control_dt", self.control_dt)
@@ -254,45 +265,40 @@ class EnvConfig:
         return int(round(self.control_dt / self.physics_dt))
 
 
-MIXING_MODES = ("linear", "residual")
-
-
 @dataclass
 class MixingConfig:
-    """How R2's tonic input joins C1's on triggered steps: ``linear`` is eq. (4), u = w1 u1 + w2 u2;
-    ``residual`` is u = clip(u1 + w2 (u2 - 0.5), 0, 1): R2 keeps the same authority, C1 is not damped by w1."""
+    """Eq. (4)'s weights: on triggered steps u = w1 u1 + w2 u2."""
 
     w1: float = 0.5
     w2: float = 0.5
-    mode: str = "linear"
 
     def __post_init__(self) -> None:
-        _check(self.mode in MIXING_MODES, "controller.mixing.mode", "|".join(MIXING_MODES), self.mode)
         _check(_finite(self.w1) and 0 < self.w1 < 1, "controller.mixing.w1", "a number in (0, 1)", self.w1)
         _check(_finite(self.w2) and 0 < self.w2 < 1, "controller.mixing.w2", "a number in (0, 1)", self.w2)
         _check(abs(self.w1 + self.w2 - 1) < 1e-6, "controller.mixing.w1+w2", "w1 + w2 == 1", self.w1 + self.w2)
 
 
-R2_INPUTS = ("all", "contact")
-
-
 @dataclass
 class ControllerConfig:
+    """The controller a stage builds: ``name`` is registered in snakerl.controllers.CONTROLLERS, or ``_target_``
+    names a callable outside the package returning its ControllerSpec. The rest are the paper's controllers'
+    settings; ``params`` holds a plugin controller's own."""
+
     name: str = "contact_aware"
+    _target_: Optional[str] = None
+    params: dict[str, Any] = field(default_factory=dict)
     hidden: int = 128
     layers: int = 4  # linear layers per network: 3 hidden of `hidden` units and the output layer
     kf_options: list[float] = field(default_factory=lambda: [0.25, 0.5, 1.0])
     init_log_std: float = -2.0
     r2_init_log_std: Optional[float] = None  # R2's initial tonic noise (log std); None: init_log_std
     c1_min_termination: float = 0.02  # floor of C1's switching probability while sampling (0: plain beta)
-    r2_mirror: bool = False  # R2 left-right symmetric: steering odd, noise and value even under the reflection
-    r2_inputs: str = "all"  # what R2's actor reads: all of zeta (the paper) or "contact" (zeta_15:26 only)
     r2_reflex_gain: Optional[float] = None  # R2's head mean + k (-tanh f1), k learnable from this; None: no term
     mixing: MixingConfig = field(default_factory=MixingConfig)
 
     def __post_init__(self) -> None:
-        names = ("contact_aware", "ppoc_cpg", "vanilla_ppo")
-        _check(self.name in names, "controller.name", "|".join(names), self.name)
+        _check(isinstance(self.name, str) and self.name.isidentifier(), "controller.name",
+               "a registered controller's name (letters, digits, _)", self.name)
         _integer("controller.hidden", self.hidden, 1, 4096)
         _integer("controller.layers", self.layers, 2, 16)
         _numbers("controller.kf_options", self.kf_options)
@@ -302,13 +308,8 @@ class ControllerConfig:
                "controller.r2_init_log_std", "null or a number in [-10, 2]", self.r2_init_log_std)
         _check(_finite(self.c1_min_termination) and 0 <= self.c1_min_termination < 1, "controller.c1_min_termination",
                "a number in [0, 1)", self.c1_min_termination)
-        _check(isinstance(self.r2_mirror, bool), "controller.r2_mirror", "true|false", self.r2_mirror)
-        _check(self.r2_inputs in R2_INPUTS, "controller.r2_inputs", "|".join(R2_INPUTS), self.r2_inputs)
         _check(self.r2_reflex_gain is None or (_finite(self.r2_reflex_gain) and -10 <= self.r2_reflex_gain <= 10),
                "controller.r2_reflex_gain", "null or a number in [-10, 10]", self.r2_reflex_gain)
-        _check(self.r2_reflex_gain is None or not self.r2_mirror, "controller.r2_reflex_gain",
-               "null when controller.r2_mirror=true (a reflex on f1 alone is not mirror-symmetric)",
-               self.r2_reflex_gain)
 
 
 @dataclass
@@ -326,8 +327,6 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     deliberation_cost: float = 0.01  # PPOC: margin added to the option advantage in beta's gradient
     option_entropy_coef: float = 0.01
-    option_entropy_steps: str = "all"  # all: pi_Omega's entropy bonus on every step; decisions: only where an
-    # option was (re)chosen, the steps its surrogate covers
 
     def __post_init__(self) -> None:
         _positive("algo.ppo.lr", self.lr, 1.0)
@@ -339,8 +338,6 @@ class PPOConfig:
         for name in ("entropy_coef", "critic_coef", "option_entropy_coef"):
             _non_negative(f"algo.ppo.{name}", getattr(self, name))
         _check(_finite(self.deliberation_cost), "algo.ppo.deliberation_cost", "a finite number", self.deliberation_cost)
-        _check(self.option_entropy_steps in ("all", "decisions"), "algo.ppo.option_entropy_steps", "all|decisions",
-               self.option_entropy_steps)
         _integer("algo.ppo.epochs", self.epochs, 1, 1000)
         _integer("algo.ppo.minibatch_size", self.minibatch_size, 1)
 
@@ -350,22 +347,16 @@ class FictitiousPlayConfig:
     """Algorithm 1: macro-iterations, stopping thresholds and phase budgets."""
 
     max_rounds: int = 2  # N
-    epsilon: float = 10.0  # |V^i - V^{i-1}| that stops the loop
-    stop_rule: str = "interval"  # interval: the 95% interval of V^i - V^{i-1} inside +-epsilon; point: |dV| <= epsilon
+    epsilon: float = 10.0  # the loop stops once the 95% interval of V^i - V^{i-1} lies inside +-epsilon
     phase_epsilon: list[float] = field(default_factory=lambda: [1.0, 1.0])  # per player (R2, C1)
     phase_patience: int = 3  # iterations whose reward change must stay below the phase epsilon
     phase_budget_frames: list[int] = field(default_factory=lambda: [450_000, 450_000])  # per player (R2, C1)
     first_player: str = "R2"
     eval_frames: int = 40_000
-    critic_warmup: bool = False  # the evaluation phase trains both players' critics (policies frozen)
-    frozen_player: list[str] = field(default_factory=lambda: ["sampling", "sampling"])  # (R2, C1) when frozen
 
     def __post_init__(self) -> None:
         _integer("algo.fp.max_rounds", self.max_rounds, 1)
         _non_negative("algo.fp.epsilon", self.epsilon)
-        _check(self.stop_rule in FP_STOP_RULES, "algo.fp.stop_rule", "|".join(FP_STOP_RULES), self.stop_rule)
-        _check(len(self.frozen_player) == 2 and all(a in FROZEN_ACTING for a in self.frozen_player),
-               "algo.fp.frozen_player", f"a list of 2 of {'|'.join(FROZEN_ACTING)} (R2, C1)", list(self.frozen_player))
         _integer("algo.fp.phase_patience", self.phase_patience, 1)
         _integer("algo.fp.eval_frames", self.eval_frames, 1)
         _check(self.first_player in PLAYERS, "algo.fp.first_player", "|".join(PLAYERS), self.first_player)
@@ -393,6 +384,7 @@ class BudgetConfig:
     frames_per_batch: int = 4096
     pretrain_frames: int = 1_500_000
     vanilla_frames: int = 1_500_000
+    train_frames: int = 1_500_000  # stage=train: a registered controller trained alone
     checkpoint_every: int = 10  # iterations per segment; a checkpoint ends each segment
     eval_tests: int = 100
     eval_max_steps: int = 1200  # control steps an evaluation task may take before it counts as failed
@@ -401,7 +393,7 @@ class BudgetConfig:
         _integer("budget.num_envs", self.num_envs, 1, MAX_NUM_ENVS)
         _integer("budget.frames_per_batch", self.frames_per_batch, 1, MAX_FRAMES_PER_BATCH)
         _integer("budget.eval_tests", self.eval_tests, 1, MAX_NUM_ENVS)
-        for name in ("pretrain_frames", "vanilla_frames", "checkpoint_every", "eval_max_steps"):
+        for name in ("pretrain_frames", "vanilla_frames", "train_frames", "checkpoint_every", "eval_max_steps"):
             _integer(f"budget.{name}", getattr(self, name), 1)
         _check(self.frames_per_batch % self.num_envs == 0, "budget.frames_per_batch",
                f"a multiple of budget.num_envs ({self.num_envs})", self.frames_per_batch)
@@ -431,6 +423,21 @@ class CollectorConfig:
 
 
 @dataclass
+class ScenariosConfig:
+    """Which scenario (a YAML under configs/env/) plays each role: every stage runs in its role's scenario."""
+
+    free: str = "free"  # pretraining and the vanilla baseline
+    train: str = "train"  # fictitious play, the single players, stage=train
+    test: str = "test"  # evaluation, its figures and recordings
+
+    def __post_init__(self) -> None:
+        for role in ROLES:
+            value = getattr(self, role)
+            _check(isinstance(value, str) and value.isidentifier(), f"scenarios.{role}",
+                   "the name of a YAML under configs/env/", value)
+
+
+@dataclass
 class Config:
     seed: int = 0
     stage: str = "pipeline"
@@ -441,6 +448,7 @@ class Config:
     algo: AlgoConfig = MISSING
     budget: BudgetConfig = MISSING
     collector: CollectorConfig = field(default_factory=CollectorConfig)
+    scenarios: ScenariosConfig = field(default_factory=ScenariosConfig)
     # free-form inputs of the evaluation/record scripts
     tests: Optional[int] = None  # evaluate/record: number of tasks (default budget.eval_tests)
     out: Optional[str] = None  # evaluate: metrics directory; record: the .rrd file
@@ -448,7 +456,8 @@ class Config:
     resume: str = "check"  # train: "force" resumes a run directory whose recorded settings differ (run.json notes it)
 
     def __post_init__(self) -> None:
-        _check(self.stage in STAGES, "stage", "|".join(STAGES), self.stage)
+        _check(isinstance(self.stage, str) and self.stage.isidentifier(), "stage",
+               "pipeline|evaluate or a registered stage's name", self.stage)
         _integer("seed", self.seed, 0)
         _check(self.device in DEVICES, "device", "|".join(DEVICES), self.device)
         _check(self.resume in RESUME, "resume", "|".join(RESUME), self.resume)

@@ -46,17 +46,13 @@ def test_partial_reset_touches_only_masked_snakes(env_config, drive):
     assert not np.isclose(env.physics.obstacles[mask, :, :2], obstacles[mask, :, :2]).any()
 
 
-@pytest.mark.parametrize("w_fail", [0.0, 7.0])
-def test_a_failed_task_is_charged_w_fail(env_config, drive, w_fail):
-    """A snake crawling away from a goal behind it misses it every few steps; the step a task fails carries
-    -w_fail on top of the potential field's terms, every other step nothing."""
-    cfg = env_config("free", "env.goal.angle_min_deg=180", "env.goal.angle_max_deg=180", "env.jam.missing_steps=3",
-                     f"env.reward.w_fail={w_fail}")
+def test_a_failed_task_pays_only_the_potential_field(env_config, drive):
+    """A snake crawling away from a goal behind it misses it every few steps; as in the paper, the step a task
+    fails pays the potential field's terms and nothing else."""
+    cfg = env_config("free", "env.goal.angle_min_deg=180", "env.goal.angle_max_deg=180", "env.jam.missing_steps=3")
     _, out = drive(make_env(cfg, num_envs=2, seed=0), torch.tensor([BALANCED] * 2), 30)
-    failed = out["failure"] != 0
-    assert failed.sum() >= 4
-    torch.testing.assert_close(out["r_fail"], torch.where(failed, -w_fail, 0.0))
-    torch.testing.assert_close(out["reward"], out["r_goal"] + out["r_att"] + out["r_rep"] + out["r_fail"])
+    assert (out["failure"] != 0).sum() >= 4
+    torch.testing.assert_close(out["reward"], out["r_goal"] + out["r_att"] + out["r_rep"])
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])

@@ -17,7 +17,7 @@ from snakerl.config import ConfigError, to_object
 from snakerl.evaluation.metrics import paired_difference, pool_tests, r2_response
 from snakerl.evaluation.runner import CONTROLLERS, PAPER_ROWS, check_trained_settings, evaluate_run
 from snakerl.machine import fingerprint
-from snakerl.policies import build_controller, hold_r2_neutral
+from snakerl.controllers import build_controller, hold_r2_neutral
 from snakerl.training.stages import FINAL_FILES
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -93,24 +93,25 @@ def test_r2_neutral_keeps_c1_and_the_mixer(env_config):
 
 
 def test_evaluation_refuses_a_mixer_or_trigger_the_run_was_not_trained_with(tmp_path):
-    """The mixer and the event trigger have no weights: a residual-trained run evaluated with the linear mixer,
-    or one trained with another detection distance, would load and run silently, so the run's record (a
+    """The mixer and the event trigger have no weights: a run trained with other mixing weights, or with another
+    detection distance, would load and run silently, so the run's record (a
     forced resume's change included) decides."""
     with initialize_config_dir(version_base="1.3", config_dir=str(ROOT / "configs")):
         cfg = to_object(compose(config_name="config"))
     env_cfg = cfg.env
     run = tmp_path / "run"
     run.mkdir()
-    changed = {"controller.mixing.mode": [None, "residual"], "env.train.event.detection_distance": [0.08, 0.03]}
+    changed = {"controller.mixing.w1": [0.5, 0.3], "controller.mixing.w2": [0.5, 0.7],
+               "env.train.event.detection_distance": [0.08, 0.03]}
     (run / "run.json").write_text(json.dumps({"config": {"controller": {"mixing": {"w1": 0.5, "w2": 0.5}}},
                                               "resumes": [{"changed": changed}]}))
-    residual = replace(cfg, controller=replace(cfg.controller, mixing=replace(cfg.controller.mixing, mode="residual")))
+    reweighted = replace(cfg, controller=replace(cfg.controller, mixing=replace(cfg.controller.mixing, w1=0.3, w2=0.7)))
     near = replace(env_cfg, event=replace(env_cfg.event, detection_distance=0.03))
-    with pytest.raises(ConfigError, match=r"controller\.mixing\.mode=linear .*allowed residual"):
+    with pytest.raises(ConfigError, match=r"controller\.mixing\.w1=0\.5 .*allowed 0\.3"):
         check_trained_settings(cfg, near, run)
     with pytest.raises(ConfigError, match=r"env\.event\.detection_distance=0\.08 .*allowed 0\.03"):
-        check_trained_settings(residual, env_cfg, run)
-    check_trained_settings(residual, near, run)
+        check_trained_settings(reweighted, env_cfg, run)
+    check_trained_settings(reweighted, near, run)
     (run / "run.json").write_text(json.dumps({"config": {"controller": {"mixing": {"w1": 0.5, "w2": 0.5}}}}))
     check_trained_settings(cfg, env_cfg, run)  # a record from before the keys: their defaults
 

@@ -134,67 +134,6 @@ def test_stalled_timeouts_are_the_ones_that_went_nowhere():
     assert stalled(positions, steps, timed_out, window=30, min_displacement=1.0).tolist() == [True, True, False]
 
 
-def test_reflex_r2_sets_the_rule_on_its_links_only():
-    import torch
-    from tensordict import TensorDict
-
-    from snakerl.policies.r2 import ReflexR2
-
-    obs = torch.zeros(2, 26)
-    obs[:, 14] = torch.tensor([0.5, -0.25])  # zeta_15: tanh(f1)
-    obs[:, 25] = torch.tensor([torch.pi / 2, 0.0])  # zeta_26: the nearest post's bearing
-    td = TensorDict({"observation": obs, "c1_action": torch.zeros(2, 4)}, batch_size=[2])
-    contact = ReflexR2("contact", 2.0, links=1)(td.clone()).get("r2_action")
-    assert torch.allclose(contact, torch.tensor([[-1.0, 0, 0, 0], [0.5, 0, 0, 0]]))
-    bearing = ReflexR2("bearing", -1.0, links=4)(td.clone()).get("r2_action")
-    assert torch.allclose(bearing, torch.tensor([[-1.0] * 4, [0.0] * 4]))
-
-
-def test_reflex_r2_adds_to_the_learned_action_it_wraps():
-    import torch
-    from tensordict import TensorDict
-
-    from snakerl.policies.r2 import NeutralR2, ReflexR2
-
-    class Learned(NeutralR2):
-        def forward(self, td):
-            td.set("r2_action", torch.full_like(td.get("c1_action"), 0.3))
-            return td
-
-    obs = torch.zeros(2, 26)
-    obs[:, 14] = torch.tensor([0.5, -0.25])
-    td = TensorDict({"observation": obs, "c1_action": torch.zeros(2, 4)}, batch_size=[2])
-    a2 = ReflexR2("contact", -1.0, links=1, base=Learned())(td).get("r2_action")
-    assert torch.allclose(a2, torch.tensor([[0.8, 0.3, 0.3, 0.3], [0.05, 0.3, 0.3, 0.3]]))
-
-
-def test_r2_headroom_pairs_every_reflex_with_neutral(smoke_pipeline, tmp_path):
-    from experiments.r2_headroom import REFLEXES
-
-    out = tmp_path / "headroom"
-    done = _run(sys.executable, "experiments/r2_headroom.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
-                "tests=2", "budget.eval_max_steps=10", f"hydra.run.dir={tmp_path / 'hydra'}", timeout=300)
-    assert done.returncode == 0, done.stderr[-3000:]
-    rows = json.loads((out / "headroom.json").read_text())["rows"]
-    assert set(rows) == set(REFLEXES)
-    assert rows["neutral"]["minus_neutral"]["success_rate"] == {"mean": 0.0, "ci95": [0.0, 0.0]}
-    assert (out / "table.md").read_text().count("\n| ") == len(REFLEXES) + 1
-
-
-def test_r2_sign_pairs_each_reflex_with_the_learned_pair_and_its_opposite(smoke_pipeline, tmp_path):
-    from experiments.r2_sign import GAINS, KEYS, VARIANTS
-
-    out = tmp_path / "sign"
-    done = _run(sys.executable, "experiments/r2_sign.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
-                "tests=2", "budget.eval_max_steps=10", f"hydra.run.dir={tmp_path / 'hydra'}", timeout=300)
-    assert done.returncode == 0, done.stderr[-3000:]
-    result = json.loads((out / "r2_sign.json").read_text())
-    assert set(result["rows"]) == set(VARIANTS)
-    assert result["rows"]["learned"]["minus_learned"]["success_rate"] == {"mean": 0.0, "ci95": [0.0, 0.0]}
-    assert set(result["paper_minus_opposite"]) == {f"paper_minus_opposite_{g}" for g in GAINS}
-    assert all(set(row["minus_learned"]) == set(KEYS) for row in result["rows"].values())
-
-
 def test_phase_values_pairs_each_phase_with_the_one_before(smoke_pipeline, tmp_path):
     out = tmp_path / "values"
     done = _run(sys.executable, "experiments/phase_values.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
@@ -372,7 +311,7 @@ def test_reward_terms_splits_each_term_by_contact(smoke_pipeline, tmp_path):
 def test_r2_features_reads_the_learned_reflex_gain(env_config):
     from experiments.r2_features import reflex_gain
     from snakerl.config import ControllerConfig
-    from snakerl.policies import build_controller
+    from snakerl.controllers import build_controller
 
     with_reflex = build_controller(ControllerConfig(hidden=8, layers=2, r2_reflex_gain=0.75), env_config("train"))
     plain = build_controller(ControllerConfig(hidden=8, layers=2), env_config("train"))

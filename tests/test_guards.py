@@ -10,7 +10,7 @@ import torch
 
 from snakerl import make_env
 from snakerl.config import BudgetConfig, ControllerConfig, PPOConfig
-from snakerl.policies import build_controller
+from snakerl.controllers import build_controller
 from snakerl.training.learners import make_learner
 from snakerl.training.loop import CHECKPOINT, RunStopped, Trainer
 

@@ -31,7 +31,7 @@ def test_pipeline_writes_table_with_ablations_paired_and_r2(smoke_pipeline):
         assert m["tests"] == 2
         assert 0.0 <= m["success_rate"] <= 1.0 and 0.0 <= m["jam_ratio"] <= 1.0
         assert m["avg_linear_velocity"] >= 0.0
-        assert set(m["readings"]["jam"]) == {"gait_mean", "contact_speed", "contact_goal_velocity"}
+        assert set(m["readings"]) == {"velocity", "time_per_goal"}
     assert {"aware_minus_single_player", "aware_minus_r2_neutral", "aware_minus_free"} <= set(metrics["paired"])
     for p in metrics["paired"].values():
         assert p["tests"] == 2 and p["ci95"]["success_rate"][0] <= p["success_rate"] <= p["ci95"]["success_rate"][1]

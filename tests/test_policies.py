@@ -9,9 +9,9 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from snakerl.config import ConfigError, ControllerConfig
 from snakerl.env.snake_env import c1_feedback_size, observation_size
-from snakerl.policies import TonicMixer, build_controller
-from snakerl.policies.c1 import OptionCriticC1
-from snakerl.policies.vanilla import make_vanilla
+from snakerl.controllers import TonicMixer, build_controller
+from snakerl.controllers.c1 import OptionCriticC1
+from snakerl.controllers.vanilla import make_vanilla
 
 torch.set_num_threads(1)
 
@@ -216,21 +216,6 @@ def test_mixer_mixes_only_on_event_steps():
     assert td["action"].shape == (len(event), N + 1)
 
 
-def test_residual_mixer_adds_r2_around_half_without_damping_c1():
-    event = [True, False, True, True, False, True]
-    td = mixer_input(event)
-    td["c1_action"][0] = 6.0  # u1 near 1: the residual is clipped to the tonic range
-    td["r2_action"][0] = 6.0
-    td = TonicMixer(0.5, 0.5, use_r2=True, mode="residual")(td)
-    u1, u2, u = td["tonic_c1"], td["tonic_r2"], td["tonic_mixed"]
-    ev = torch.tensor(event)
-    assert torch.equal(u[ev], torch.clamp(u1[ev] + 0.5 * (u2[ev] - 0.5), 0.0, 1.0))
-    assert torch.equal(u[~ev], u1[~ev])
-    assert u.max() <= 1.0 and u[0].eq(1.0).all()
-    td["r2_action"].zero_()  # R2 at u2 = 0.5 leaves C1's input as it is
-    assert torch.equal(TonicMixer(0.5, 0.5, use_r2=True, mode="residual")(td)["tonic_mixed"], td["tonic_c1"])
-
-
 def test_mixer_without_r2_is_u1():
     td = mixer_input([True, False, True])
     del td["r2_action"]
@@ -272,28 +257,6 @@ def test_contact_aware_policy_keeps_players_apart(env_config):
     assert ((out["action"][:, :N] >= 0) & (out["action"][:, :N] <= 1)).all()
 
 
-def test_frozen_player_acts_deterministically_while_the_learner_samples(env_config):
-    """algo.fp.frozen_player: under the collector's random exploration a frozen player named deterministic
-    plays its mean (R2: a2 = loc), the learning player and a frozen player left sampling still sample."""
-    from snakerl.policies import acting_policy
-
-    ctl = build_controller(ControllerConfig(name="contact_aware", hidden=8, layers=2), env_config("train"))
-    td = TensorDict({"observation": observation([-1, 0, 1, 2, 0, -1, 1]),
-                     "event": torch.ones(B, 1, dtype=torch.bool)}, batch_size=[B])
-    with set_exploration_type(ExplorationType.RANDOM):
-        c1_learns = acting_policy(ctl, "C1", frozenset({"C1", "R2"}))
-        first, second = c1_learns(td.clone()), c1_learns(td.clone())
-        assert torch.equal(first["r2_action"], first["r2_loc"]) and torch.equal(first["r2_action"], second["r2_action"])
-        assert not torch.equal(first["c1_action"], second["c1_action"])
-        r2_learns = acting_policy(ctl, "R2", frozenset({"C1", "R2"}))
-        first, second = r2_learns(td.clone()), r2_learns(td.clone())
-        assert torch.equal(first["c1_action"], second["c1_action"])
-        assert not torch.equal(first["r2_action"], second["r2_action"])
-        c1_samples = acting_policy(ctl, "R2", frozenset({"R2"}))  # C1 frozen but sampling
-        first, second = c1_samples(td.clone()), c1_samples(td.clone())
-        assert not torch.equal(first["c1_action"], second["c1_action"])
-
-
 def test_ppoc_cpg_policy_has_no_r2(env_config):
     ctl = build_controller(ControllerConfig(name="ppoc_cpg", hidden=8, layers=2), env_config("free"))
     assert set(ctl.networks) == {"c1"}
@@ -318,92 +281,6 @@ def test_vanilla_actor_outputs_bounded_commands_from_state(scale):
     assert critic(td)["state_value"].shape == (64, 1)
     with pytest.raises(RuntimeError):  # it reads `state` (4 + n entries), not the full observation
         actor(TensorDict({"state": torch.randn(3, observation_size(N))}, batch_size=[3]))
-
-
-def test_observation_mirror_is_a_reflection_that_swaps_the_contact_quadrants():
-    """M M = I, and M maps the contact pairs of a touch vector to those of its reflection (A <-> B, C <-> D)."""
-    from snakerl.env.snake_env import observation_mirror
-    from snakerl.robot.builder import SENSOR_QUADRANTS, contact_vector
-
-    m = observation_mirror(N)
-    assert torch.equal(m @ m, torch.eye(observation_size(N)))
-    order = list(SENSOR_QUADRANTS)  # A, B, C, D: (x sign, y sign)
-    reflected = [order.index(next(k for k, (sx, sy) in SENSOR_QUADRANTS.items() if (sx, sy) == (qx, -qy)))
-                 for qx, qy in SENSOR_QUADRANTS.values()]
-    touch = torch.rand(3, N + 1, 4, generator=torch.Generator().manual_seed(0)).double().numpy()
-    f, f_reflected = (torch.from_numpy(contact_vector(t.reshape(3, -1))).float()
-                      for t in (touch, touch[..., reflected]))
-    start = 4 + N + c1_feedback_size(N)
-    block = m[start:start + 2 * (N + 1), start:start + 2 * (N + 1)]
-    assert torch.allclose(f @ block.T, f_reflected)
-
-
-def test_mirror_symmetric_r2_steers_oddly_and_keeps_noise_and_value_even(env_config):
-    """controller.r2_mirror: R2's mean a2 changes sign under the reflection, its scale and value do not."""
-    from snakerl.env.snake_env import observation_mirror
-
-    torch.manual_seed(0)
-    controller = build_controller(ControllerConfig(hidden=16, layers=3, r2_mirror=True), env_config("train"))
-    actor, critic = controller["r2_actor"], controller["r2_critic"]
-    obs = torch.randn(B, observation_size(N), generator=torch.Generator().manual_seed(2))
-    with torch.no_grad():  # make the output layer's weights large so the test is not passed by a near-zero R2
-        actor.module[0].module[0].inner.net[-1].weight.normal_()
-    outs = []
-    for x in (obs, obs @ observation_mirror(N).T):
-        td = TensorDict({"observation": x}, [B])
-        with set_exploration_type(ExplorationType.DETERMINISTIC):
-            actor(td)
-        critic(td)
-        outs.append(td)
-    assert outs[0]["r2_loc"].abs().min() > 1e-3
-    assert torch.allclose(outs[1]["r2_loc"], -outs[0]["r2_loc"], atol=1e-6)
-    assert torch.allclose(outs[1]["r2_scale"], outs[0]["r2_scale"], atol=1e-6)
-    assert torch.allclose(outs[1]["r2_value"], outs[0]["r2_value"], atol=1e-6)
-    plain = build_controller(ControllerConfig(hidden=16, layers=3), env_config("train"))["r2_actor"]
-    assert set(plain.state_dict()) != set(actor.state_dict())  # a plain R2's weights do not load into a mirrored one
-
-
-def test_a_mirrored_r2_file_is_refused_by_a_plain_r2_naming_the_setting(env_config, tmp_path):
-    from snakerl.training.checkpoint import CheckpointError, load_into
-
-    mirrored = build_controller(ControllerConfig(hidden=8, layers=2, r2_mirror=True), env_config("train"))
-    plain = build_controller(ControllerConfig(hidden=8, layers=2), env_config("train"))
-    with pytest.raises(CheckpointError, match="controller.r2_mirror"):
-        load_into(plain["r2_actor"], mirrored["r2_actor"].state_dict(), tmp_path / "r2.pt")
-
-
-def test_a_contact_only_r2_steers_by_contacts_and_the_nearest_post_alone(env_config, tmp_path):
-    """controller.r2_inputs=contact: R2's actor reads zeta_15:26 only (its critic all of zeta); a plain R2's
-    file is refused naming the setting."""
-    from snakerl.env.snake_env import contact_features
-    from snakerl.training.checkpoint import CheckpointError, load_into
-
-    torch.manual_seed(0)
-    controller = build_controller(ControllerConfig(hidden=16, layers=3, r2_inputs="contact"), env_config("train"))
-    actor, critic = controller["r2_actor"], controller["r2_critic"]
-    with torch.no_grad():  # large output weights, so the test is not passed by a near-zero R2
-        actor.module[0].module[0].net.net[-1].weight.normal_()
-    first = observation_size(N) - contact_features(N)
-    assert first == 14  # the paper's zeta_1:14 (goal state, curvatures, C1's last action) is what is left out
-    obs = torch.randn(B, observation_size(N), generator=torch.Generator().manual_seed(2))
-    other_state, other_contact = obs.clone(), obs.clone()
-    other_state[:, :first] = torch.randn(B, first, generator=torch.Generator().manual_seed(3))
-    other_contact[:, first:] = torch.randn(B, observation_size(N) - first, generator=torch.Generator().manual_seed(4))
-    outs = []
-    for x in (obs, other_state, other_contact):
-        td = TensorDict({"observation": x}, [B])
-        with set_exploration_type(ExplorationType.DETERMINISTIC):
-            actor(td)
-        critic(td)
-        outs.append(td)
-    assert torch.equal(outs[0]["r2_loc"], outs[1]["r2_loc"]) and torch.equal(outs[0]["r2_scale"], outs[1]["r2_scale"])
-    assert not torch.allclose(outs[0]["r2_loc"], outs[2]["r2_loc"])
-    assert not torch.allclose(outs[0]["r2_value"], outs[1]["r2_value"])  # the critic still sees the goal state
-    plain = build_controller(ControllerConfig(hidden=16, layers=3), env_config("train"))
-    with pytest.raises(CheckpointError, match="controller.r2_inputs"):
-        load_into(actor, plain["r2_actor"].state_dict(), tmp_path / "r2.pt")
-    with pytest.raises(ConfigError, match="controller.r2_inputs.*all|contact"):
-        ControllerConfig(r2_inputs="curvature")
 
 
 def test_an_r2_that_starts_from_a_reflex_adds_a_learnable_gain_on_the_head_contact(env_config, tmp_path):
@@ -431,5 +308,3 @@ def test_an_r2_that_starts_from_a_reflex_adds_a_learnable_gain_on_the_head_conta
         load_into(actor, plain["r2_actor"].state_dict(), tmp_path / "r2.pt")
     with pytest.raises(ConfigError, match="controller.r2_reflex_gain"):
         ControllerConfig(r2_reflex_gain=float("nan"))
-    with pytest.raises(ConfigError, match="controller.r2_reflex_gain.*r2_mirror"):
-        ControllerConfig(r2_reflex_gain=1.0, r2_mirror=True)

@@ -11,7 +11,7 @@ from tensordict import TensorDict
 from snakerl.config import PPOConfig
 from snakerl.env.snake_env import observation_size
 from snakerl.losses.ppoc import PPOCLoss
-from snakerl.policies.c1 import OptionCriticC1
+from snakerl.controllers.c1 import OptionCriticC1
 
 torch.set_num_threads(1)
 pytestmark = pytest.mark.filterwarnings("ignore:Converting a tensor with requires_grad")
@@ -173,24 +173,6 @@ def test_entropy_terms(case):
     assert float(out["option_entropy"]) == pytest.approx(float(categorical), abs=1e-6)
     expected = -(CFG.entropy_coef * gauss + CFG.option_entropy_coef * categorical)
     assert float(out["loss_entropy"]) == pytest.approx(float(expected), abs=1e-6)
-
-
-def test_option_entropy_on_decision_steps_only(case):
-    """option_entropy_steps=decisions: pi_Omega's bonus is the mean entropy over the switched rows, and rows
-    without a decision get no gradient from it."""
-    c1, td, _ = case
-    cfg = PPOConfig(**{**vars(CFG), "option_entropy_steps": "decisions"})
-    out = PPOCLoss(c1, cfg)(td)
-    _, _, _, option_logits, _ = by_hand(c1, td["observation"], td["option"].squeeze(-1))
-    p = option_logits.softmax(-1)
-    per_row = -(p * p.log()).sum(-1)
-    mask = torch.tensor(SWITCHED)
-    assert float(out["option_entropy"]) == pytest.approx(float(per_row[mask].mean()), abs=1e-6)
-    obs = td["observation"].clone().requires_grad_(True)
-    td2 = td.clone()
-    td2["observation"] = obs
-    PPOCLoss(c1, cfg)(td2)["loss_entropy"].backward()  # the Gaussian's entropy does not depend on obs
-    assert (obs.grad[~mask] == 0).all() and (obs.grad[mask] != 0).any()
 
 
 def test_critic_on_the_taken_option(case):

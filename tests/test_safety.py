@@ -21,7 +21,7 @@ from conftest import CONFIG_DIR, REAL_HOME, TEST_HOME
 from snakerl import make_env, mujoco_log
 from snakerl.config import to_object
 from snakerl.evaluation.plots import FIG8, FIG10, FIG11, scenario_tag
-from snakerl.policies import build_controller
+from snakerl.controllers import build_controller
 from snakerl.training.checkpoint import CheckpointError, load, remove_stale_temps, write_text_atomic
 
 ROOT = Path(CONFIG_DIR).parent

@@ -9,7 +9,7 @@ import torch
 
 from snakerl.config import CPGConfig, PneumaticsConfig
 from snakerl.cpg import MatsuokaCPG
-from snakerl.policies.c1 import categorical_sample, normal_entropy, normal_log_prob
+from snakerl.controllers.c1 import categorical_sample, normal_entropy, normal_log_prob
 from snakerl.robot.pneumatics import Pneumatics
 
 

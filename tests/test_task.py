@@ -69,15 +69,15 @@ def test_goal_distance_and_angle(env_config, scenario, distance, max_deg):
     assert abs(np.median(np.abs(deviation)) - max_deg / 2) < 0.05 * max_deg
 
 
-def rule_steps(cfg, steps: int, contact=True, speed=0.0, goal_speed=0.1, reached=False, task=None, reading=None):
+def rule_steps(cfg, steps: int, contact=True, goal_speed=0.0, reached=False, task=None):
     """Feed update_rules synthetic inputs for ``steps`` steps (each a constant or a function of the step);
     returns (task, jammed [steps], failure [steps])."""
     task = TaskState.zeros(1, 0, gait_window_steps(cfg)) if task is None else task
     value = lambda x, t: x(t) if callable(x) else x  # noqa: E731
     jammed, failure = [], []
     for t in range(steps):
-        j, f = update_rules(cfg, task, np.array([value(contact, t)]), np.array([value(speed, t)]),
-                            np.array([value(goal_speed, t)]), np.array([reached]), reading)
+        j, f = update_rules(cfg, task, np.array([value(contact, t)]), np.array([value(goal_speed, t)]),
+                            np.array([reached]))
         jammed.append(bool(j[0]))
         failure.append(int(f[0]))
     return task, np.array(jammed), np.array(failure)
@@ -85,18 +85,18 @@ def rule_steps(cfg, steps: int, contact=True, speed=0.0, goal_speed=0.1, reached
 
 def test_jammed_after_jam_time_of_slow_contact(env_config):
     """jam_time = 300 ms = 3 control steps of head contact below v0; contact alone or slowness alone is not."""
-    cfg = env_config("train", "env.jam.reading=contact_speed")
+    cfg = env_config("train")
     assert (cfg.jam.jam_time, cfg.jam.v0, cfg.control_dt) == (0.3, 0.02, 0.1)
-    _, jammed, failure = rule_steps(cfg, 5, speed=0.01)
+    _, jammed, failure = rule_steps(cfg, 5, goal_speed=0.01)
     assert jammed.tolist() == [False, False, True, True, True]
     assert (failure == FAILURE_NONE).all()
-    assert not rule_steps(cfg, 5, speed=0.03)[1].any()
+    assert not rule_steps(cfg, 5, goal_speed=0.03)[1].any()
     assert not rule_steps(cfg, 5, contact=False)[1].any()
 
 
 def test_starvation_after_starvation_time_jammed(env_config):
     """Jammed at 300 ms, starved 900 ms later: failure on step 12 of slow contact, not before."""
-    cfg = env_config("train", "env.jam.reading=contact_speed")
+    cfg = env_config("train")
     assert cfg.jam.starvation_time == 0.9
     _, _, failure = rule_steps(cfg, 12)
     assert (failure[:11] == FAILURE_NONE).all() and failure[11] == FAILURE_STARVATION
@@ -107,24 +107,19 @@ def swinging(t: int) -> float:
     return 0.05 * np.sin(2 * np.pi * t / 9)
 
 
-def test_wedged_swinging_snake_starves_under_the_default_reading(env_config):
-    """Head contact on every other step and a goal velocity swinging +-0.05 m/s around 0: under gait_mean it
-    starves (after the 1.2 s window of jam_time + starvation_time, within two gait cycles); under the two
-    same-step readings the flicker and the swing reset the jam timer, so it never does."""
+def test_wedged_swinging_snake_starves(env_config):
+    """Head contact on every other step and a goal velocity swinging +-0.05 m/s around 0: the snake starves
+    (after the 1.2 s window of jam_time + starvation_time, within two gait cycles), although on half of its
+    steps it touches nothing and on some it moves faster than v0."""
     cfg = env_config("test")
-    assert cfg.jam.reading == "gait_mean"
     flicker = lambda t: t % 2 == 0  # noqa: E731
-    speed = lambda t: abs(swinging(t))  # noqa: E731
-    _, jammed, failure = rule_steps(cfg, 40, contact=flicker, speed=speed, goal_speed=swinging)
+    _, jammed, failure = rule_steps(cfg, 40, contact=flicker, goal_speed=swinging)
     starved = np.flatnonzero(failure == FAILURE_STARVATION)
     assert len(starved) and 11 <= starved[0] <= 24 and jammed[: starved[0] + 1].sum() >= 9
-    for reading in ("contact_speed", "contact_goal_velocity"):
-        _, _, failure = rule_steps(cfg, 200, contact=flicker, speed=speed, goal_speed=swinging, reading=reading)
-        assert (failure == FAILURE_NONE).all(), reading
 
 
-def test_default_reading_spares_progress_and_free_snakes(env_config):
-    """gait_mean jams nobody who advances at 2 v0 while touching, nor a slow snake that touches nothing; a new
+def test_jam_rule_spares_progress_and_free_snakes(env_config):
+    """The jam rule jams nobody who advances at 2 v0 while touching, nor a slow snake that touches nothing; a new
     task clears its history, so a jam does not carry over to the next goal."""
     cfg = env_config("test")
     assert not rule_steps(cfg, 100, contact=True, goal_speed=0.04)[1].any()
@@ -141,20 +136,23 @@ def test_missed_after_more_than_missing_steps(env_config):
     """Moving away from the goal for missing_steps (60) steps is allowed; the 61st is a failure."""
     cfg = env_config("train")
     assert cfg.jam.missing_steps == 60
-    _, _, failure = rule_steps(cfg, 61, contact=False, speed=0.1, goal_speed=-0.1)
+    _, _, failure = rule_steps(cfg, 61, contact=False, goal_speed=-0.1)
     assert (failure[:60] == FAILURE_NONE).all() and failure[60] == FAILURE_MISSED
 
 
 def test_timers_reset(env_config):
-    """One free or fast step clears the jam and starvation timers, one step toward the goal the miss count, and a
-    reached goal is never a failure."""
-    cfg = env_config("train", "env.jam.reading=contact_speed")
+    """jam_time without head contact (a touch counts for jam_time) or progress above v0 over the gait window clears
+    the jam and starvation timers, one step toward the goal the miss count, and a reached goal is never a failure."""
+    cfg = env_config("train")
     task, _, failure = rule_steps(cfg, 15)
     assert failure[-1] == FAILURE_STARVATION
+    rule_steps(cfg, 2, contact=False, task=task)
+    assert task.jam_timer[0] > 0.0
     rule_steps(cfg, 1, contact=False, task=task)
     assert task.jam_timer[0] == 0.0
     rule_steps(cfg, 10, task=task)
-    rule_steps(cfg, 1, speed=0.05, task=task)
+    assert task.jam_timer[0] > 0.0
+    rule_steps(cfg, 12, goal_speed=0.05, task=task)
     assert task.jam_timer[0] == 0.0
     task, _, _ = rule_steps(cfg, 50, contact=False, goal_speed=-0.1)
     rule_steps(cfg, 1, contact=False, goal_speed=0.1, task=task)

@@ -21,7 +21,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from snakerl import make_env
 from snakerl.config import BudgetConfig, ControllerConfig, PPOConfig
-from snakerl.policies import build_controller
+from snakerl.controllers import build_controller
 from snakerl.training import checkpoint as ckpt_module
 from snakerl.training.checkpoint import load, save_atomic
 from snakerl.training.learners import make_learner
@@ -106,25 +106,6 @@ def test_phases_freeze_the_other_player(tmp_path, env, train_env_cfg):
     trainer.phase("evaluation", None, FRAMES)  # nobody learns
     assert all(same(before[k], ctl[k].state_dict()) for k in ctl.networks)
     assert (tmp_path / CHECKPOINT).exists()
-
-
-def test_critic_warmup_trains_only_the_critics(tmp_path, env, train_env_cfg):
-    """An evaluation phase with critics=("R2", "C1") moves R2's critic and C1's option-value critic, and
-    leaves both policies (R2's actor, C1's actor and noise) bit-identical."""
-    ctl = contact_aware(train_env_cfg)
-    learners = {p: make_learner(ctl, p, PPO) for p in ("R2", "C1")}
-    budget = BudgetConfig(num_envs=NUM_ENVS, frames_per_batch=FRAMES, checkpoint_every=1)
-    trainer = Trainer(tmp_path, env, ctl, learners, budget, seed=0)
-    before = {k: snapshot(v) for k, v in ctl.networks.items()}
-    trainer.phase("evaluation", None, FRAMES, critics=("R2", "C1"))
-    assert same(before["r2_actor"], ctl["r2_actor"].state_dict())
-    assert changed(before["r2_critic"], ctl["r2_critic"])
-    c1_now = ctl["c1"].state_dict()
-    critic = {k for k in c1_now if k.startswith("critic.")}
-    assert critic and all(not torch.equal(before["c1"][k], c1_now[k]) for k in critic if "scale" not in k)
-    assert all(torch.equal(before["c1"][k], c1_now[k]) for k in c1_now if k not in critic)
-    row = trainer.state.history[-1]
-    assert "R2/loss_critic" in row and "C1/loss_critic" in row and "R2/loss_objective" not in row
 
 
 def test_learners_touch_only_their_own_player(batch):
@@ -404,7 +385,6 @@ def test_smoke_vanilla_cli(tmp_path):
 
 BAD = {
     "controller.mixing.w1=1.5": "controller.mixing.w1",
-    "controller.mixing.mode=sum": "controller.mixing.mode",
     "stage=nonsense": "stage",
     "seed=abc": "seed",
     "env.robot.n_links=3": "env.robot.n_links",
@@ -458,8 +438,8 @@ def test_bad_setting_fails_with_one_line(bad_runs, override):
 
 
 def test_fictitious_play_stops_only_on_a_settled_value():
-    """Algorithm 1's stop test: the point reading stops on any small change, the interval reading only when
-    the change's 95% interval lies inside +-epsilon (and never on an unknown error)."""
+    """Algorithm 1's stop test stops only when the change's 95% interval lies inside +-epsilon (and never on an
+    unknown error): a small change with a noisy value does not stop it."""
     import math
 
     from snakerl.training.loop import phase_value
@@ -468,8 +448,7 @@ def test_fictitious_play_stops_only_on_a_settled_value():
     rows = [{"episode_reward": r} for r in (50.0, 110.0, math.nan, 120.0, 130.0)]
     value, sem = phase_value(rows)  # the last three rows, the batch that ended no episode skipped
     assert value == 125.0 and math.isclose(sem, 5.0)  # std 7.07 of two, over sqrt(2)
-    assert values_settled((116.6, 6.0), (119.7, 6.0), 10.0, "point")
-    assert not values_settled((116.6, 6.0), (119.7, 6.0), 10.0, "interval")  # 3.1 + 16.6 > 10
-    assert values_settled((116.6, 1.0), (119.7, 1.0), 10.0, "interval")  # 3.1 + 2.8 <= 10
-    assert not values_settled((116.6, math.nan), (116.6, 1.0), 10.0, "interval")
-    assert not values_settled((100.0, 0.0), (111.0, 0.0), 10.0, "point")
+    assert not values_settled((116.6, 6.0), (119.7, 6.0), 10.0)  # 3.1 + 16.6 > 10
+    assert values_settled((116.6, 1.0), (119.7, 1.0), 10.0)  # 3.1 + 2.8 <= 10
+    assert not values_settled((116.6, math.nan), (116.6, 1.0), 10.0)
+    assert not values_settled((100.0, 0.0), (111.0, 0.0), 10.0)

@@ -39,8 +39,6 @@ CASES = [
     ("lr_inf", "train.py", [*TRAIN, "algo.ppo.lr=inf"], "algo.ppo.lr"),
     ("entropy_nan", "train.py", [*TRAIN, "algo.ppo.entropy_coef=nan"], "algo.ppo.entropy_coef"),
     ("clip_1e30", "train.py", [*TRAIN, "algo.ppo.clip_epsilon=1e30"], "algo.ppo.clip_epsilon"),
-    ("frozen_mean", "train.py", [*TRAIN, "algo.fp.frozen_player=[mean,mean]"], "algo.fp.frozen_player"),
-    ("stop_rule", "train.py", [*TRAIN, "algo.fp.stop_rule=never"], "algo.fp.stop_rule"),
     ("gamma_2", "train.py", [*TRAIN, "algo.ppo.gamma=2"], "algo.ppo.gamma"),
     ("curriculum_neg", "train.py", [*TRAIN, "algo.curriculum_success=-5"], "algo.curriculum_success"),
     ("fp_eval_frames_0", "train.py", [*TRAIN, "algo.fp.eval_frames=0"], "algo.fp.eval_frames"),
@@ -56,7 +54,6 @@ CASES = [
     ("hidden_0", "train.py", [*TRAIN, "controller.hidden=0"], "controller.hidden"),
     ("init_log_std_inf", "train.py", [*TRAIN, "controller.init_log_std=inf"], "controller.init_log_std"),
     ("goal_level_9", "train.py", [*TRAIN, "env.goal.level=9"], "env.goal.level"),
-    ("w_fail_negative", "train.py", [*TRAIN, "env.reward.w_fail=-1"], "env.reward.w_fail"),
     ("run_dir_file", "train.py", [*TRAIN, "run_dir={file}"], "run_dir"),
     ("run_dir_busy", "train.py", [*TRAIN, "run_dir={busy}"], "pid {pid}"),
     ("resume_other_seed", "train.py", [*TRAIN, "run_dir={used}", "seed=1"], "seed (0 -> 1)"),
@@ -77,6 +74,12 @@ CASES = [
     ("record_c1_cut", "record.py", ["run_dir={c1_cut}", "controller=ppoc_cpg"], "{c1_cut}/pretrain/c1.pt"),
     ("gait_out_dir", "record.py", ["out={tmp}"], "out="),
     ("aggregate_file", "aggregate.py", ["sweep_dir={file}"], "sweep_dir"),
+    ("stage_unknown", "train.py", ["stage=warmup", "budget=smoke", "run_dir={tmp}/never"], "stage='warmup'"),
+    ("controller_unknown", "train.py", [*TRAIN, "controller.name=mlp", "run_dir={tmp}/never"], "controller='mlp'"),
+    ("controller_target_missing", "train.py", [*TRAIN, "controller.name=mlp", "controller._target_=no.such.spec",
+                                               "run_dir={tmp}/never"], "controller._target_='no.such.spec'"),
+    ("layout_unknown", "evaluate.py", ["run_dir={run}", "env.obstacles.layout=maze"], "env.obstacles.layout='maze'"),
+    ("scenario_role_unknown", "train.py", [*TRAIN, "scenarios.train=nowhere", "run_dir={tmp}/never"], "env"),
 ]
 SUBPROCESS = ("control_dt_inf",)
 
@@ -155,3 +158,12 @@ def test_bad_input_process_exit_code(name, places, tmp_path):
                            f"hydra.run.dir={tmp_path}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
     assert proc.stderr.strip().startswith("error: ") and expected.format(**places) in proc.stderr
+
+
+def test_hydra_full_error_0_keeps_the_one_line_error(tmp_path):
+    """Hydra turns full tracebacks on for HYDRA_FULL_ERROR=1 only; 0 is off, and the error stays one line."""
+    proc = subprocess.run([sys.executable, str(ROOT / "experiments" / "train.py"), *TRAIN, "seed=abc",
+                           f"hydra.run.dir={tmp_path}"], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                          env=os.environ | {"HYDRA_FULL_ERROR": "0"})
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "seed" in proc.stderr

@@ -15,16 +15,13 @@ ppo:
   max_grad_norm: 0.5
   deliberation_cost: 0.01     # PPOC: margin that makes switching options cost something
   option_entropy_coef: 0.01
-  option_entropy_steps: all   # all: pi_Omega's entropy bonus on every step; decisions: only on the steps where an
-                              # option was (re)chosen, those its surrogate covers (results/README.md, C1's options)
 fp:
   max_rounds: 2               # N macro-iterations: one R-phase long enough for R2 to learn its contact reaction,
                               # then one C-phase in which C1 learns to lean on it (results/README.md, Making R2 learn)
-  epsilon: 10.0               # stop when |V^i(s0) - V^{i-1}(s0)| <= epsilon (the paper's value) ...
-  stop_rule: interval         # ... read as: the 95% interval of V^i - V^{i-1} (V: mean of a phase's last 3
-                              # batches, its standard error from them) lies inside +-epsilon. point: the bare
-                              # |V^i - V^{i-1}| <= epsilon, which V's noise (std 7-16 between batches) meets by
-                              # chance (seed 2 stopped after R1 on a change of 3.1)
+  epsilon: 10.0               # stop when |V^i(s0) - V^{i-1}(s0)| <= epsilon (the paper's value), read as: the
+                              # 95% interval of V^i - V^{i-1} (V: mean of a phase's last 3 batches, its standard
+                              # error from them) lies inside +-epsilon; the bare |V^i - V^{i-1}| <= epsilon, which
+                              # V's noise (std 7-16 between batches) meets by chance, was retired
   phase_epsilon: [1.0, 1.0]   # a phase ends when its episode-reward change stays below this (R2, C1) ...
   phase_patience: 3           # ... for this many consecutive iterations
   phase_budget_frames: [450000, 450000]   # or when it has used this many env steps (R2, C1); R2's 150k left
@@ -32,10 +29,4 @@ fp:
                               # of 150k won on the probe tasks (results/README.md, Making R2 learn)
   first_player: R2
   eval_frames: 40000          # frozen evaluation of (pi1^0, pi2^0) that gives V^0
-  critic_warmup: false        # true: that evaluation also trains both critics (the paper: "to obtain a proper
-                              # estimation of the approximated value function ... in the new environment")
-  frozen_player: [sampling, sampling]  # how R2 and C1 act while frozen (C1 learning / R2 learning / both in
-                              # the V^0 phase): sampling (the stochastic policy: smooth fictitious play) or
-                              # deterministic (the mean, as at test time). A deterministic frozen R2 won on one
-                              # probe seed and lost on three (results/README.md, Making R2 learn)
 curriculum_success: 0.8       # rolling success rate that moves to the next (smaller) accepting radius

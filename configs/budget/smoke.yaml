@@ -4,6 +4,7 @@ budget:
   num_envs: 4
   frames_per_batch: 256
   pretrain_frames: 512
+  train_frames: 512
   vanilla_frames: 512
   checkpoint_every: 1
   eval_tests: 2

@@ -12,15 +12,9 @@ r2_init_log_std: -0.7           # R2's own initial noise, std 0.5 (a fresh R2 on
                                 # null: init_log_std. With 0.14 R2 never left u2 = 0.5 (results/README.md, Making R2 learn)
 c1_min_termination: 0.02        # while sampling, C1's option ends with probability max(beta, this): keeps every
                                 # option's Q current once beta has gone to 0 (results/README.md, C1's options)
-r2_mirror: false                # true: R2 left-right symmetric, it can steer by contact or a post's side, not
-                                # by a constant bias (results/README.md, A mirror-symmetric R2)
-r2_inputs: all                  # what R2's actor reads: all of zeta, as the paper's R2; contact: zeta_15:26 only
-                                # (contact vector, nearest post), its critic all of zeta (results/README.md, A contact-only R2)
 r2_reflex_gain: -1.5            # R2's head mean + k (-tanh f1), k learned from this (< 0: the head turns towards
                                 # the touched side); null: no such term, the paper's R2, and every run before this
                                 # (results/README.md, An R2 that starts from a reflex; chosen on probe tasks by r2_sign.py)
 mixing:
   w1: 0.5               # u = w1 u1 + w2 u2 on triggered steps; w1 + w2 = 1, both > 0. ASSUMPTION
   w2: 0.5
-  mode: linear          # linear: eq. (4). residual: u = clip(u1 + w2 (u2 - 0.5), 0, 1), C1 undamped, R2 at 0.5
-                        # is C1 alone (results/README.md, R2 as a residual)

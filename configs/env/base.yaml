@@ -88,8 +88,6 @@ reward:                 # R = w_goal R_goal + w_att R_att + w_rep R_rep. ASSUMPT
   k_att: 1.0
   k_rep: 1.0e-6
   rho_0: 0.06           # m from the cylinder surface
-  w_fail: 0.0           # NOT the paper's: charged on the step a task fails (starvation or missing). The paper
-                        # pays nothing for a failure (the goal is re-sampled), so 0 keeps its reward
 
 event:
   detection_distance: 0.08   # D, m from the head to the nearest cylinder surface. ASSUMPTION
@@ -99,11 +97,8 @@ jam:
   jam_time: 0.3         # s (paper)
   starvation_time: 0.9  # s jammed (paper)
   missing_steps: 60     # steps (paper)
-  # Which reading of "head joint jammed and linear velocity below v0 over 300 ms" the env enforces (all are
-  # reported by evaluate.py). gait_mean: the head touched a post within the last jam_time and the goal-direction
-  # velocity averaged over jam_time + starvation_time (one gait cycle at the fastest K_f) is below v0 — the
-  # paper's "linear velocity" is the goal-direction one (its missing rule), and a wedged snake's wave keeps
-  # both its velocity and its head contact flickering within every cycle. contact_speed: head contact and
-  # centre-of-mass speed below v0 on the same step (the reading used before). contact_goal_velocity: the same
-  # with the signed goal-direction velocity.
-  reading: gait_mean
+  # "Head joint jammed and linear velocity below v0 over 300 ms", read as (snakerl.env.task): the head touched a
+  # post within the last jam_time and the goal-direction velocity averaged over jam_time + starvation_time (one
+  # gait cycle at the fastest K_f) is below v0 — the paper's "linear velocity" is the goal-direction one (its
+  # missing rule), and a wedged snake's wave keeps both its velocity and its head contact flickering within every
+  # cycle. Two other readings were measured and retired (docs/research_log.md, "Retired from the core").

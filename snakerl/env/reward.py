@@ -2,8 +2,6 @@
 
 R = w_goal R_goal + w_att R_att + w_rep R_rep, with R_att = v . F_att, R_rep = v . F_rep (FIRAS) and
 R_goal = cos(theta_g) sum_k 1/l_k 1(rho_g < l_k) over the accepting radii up to the current level.
-``failure_penalty`` is not the paper's: it charges a failed task (starvation or missing), which the paper's field
-does not, since a failure only re-samples the goal (and a fresh goal far away pays the attracting field more).
 The obstacle distance rho_i is measured from the head to the cylinder's surface, so the field grows as the
 head nears contact instead of at the cylinder's axis.
 """
@@ -47,7 +45,3 @@ def apf_reward(cfg: RewardConfig, p, v, goal, obstacles, radius, rho_g, theta_g,
     total = cfg.w_goal * r_goal + cfg.w_att * r_att + cfg.w_rep * r_rep
     return total, r_goal, r_att, r_rep
 
-
-def failure_penalty(cfg: RewardConfig, failed: np.ndarray) -> np.ndarray:
-    """-w_fail on the steps where a task fails ([N] bool), else 0."""
-    return -cfg.w_fail * failed.astype(np.float64)

@@ -39,7 +39,7 @@ DTYPE = torch.float32
 FLAG_KEYS = ("event", "jammed", "goal_reached", "diverged", "head_contact")
 VECTOR_KEYS = ("observation", "state", "contact_force", "obstacle", "curvature", "cpg_output", "head_position",
                "head_velocity", "velocity", "goal_velocity", "goal_position", "tonic_input", "kf", "r_goal", "r_att",
-               "r_rep", "r_fail")
+               "r_rep")
 
 
 def c1_feedback_size(n_links: int) -> int:
@@ -67,23 +67,6 @@ def observation_scale(n_links: int) -> torch.Tensor:
     n = n_links
     parts = [[1.5, 0.2, np.pi, 2.0], [10.0] * n, [2.0] * n, [2.0, 1.0], [1.0] * (2 * (n + 1)), [0.5, np.pi]]
     return torch.tensor([v for part in parts for v in part], dtype=DTYPE)
-
-
-def observation_mirror(n_links: int) -> torch.Tensor:
-    """M with zeta(mirrored world) = M zeta: the left-right reflection (y -> -y in the body frame).
-
-    Bearings, their rates and curvatures change sign; C1's raw tonic actions too (u -> 1 - u swaps the two
-    chambers); each body's contact pair (B - C, D - A) becomes (-(D - A), -(B - C)), since the reflection swaps
-    quadrants A <-> B and C <-> D; distances, the option and beta stay.
-    """
-    n = n_links
-    signs = [1.0, 1.0, -1.0, -1.0] + [-1.0] * n + [-1.0] * n + [1.0, 1.0]
-    m = torch.diag(torch.tensor(signs + [0.0] * (2 * (n + 1)) + [1.0, -1.0], dtype=DTYPE))
-    contacts = 4 + n + c1_feedback_size(n)
-    for body in range(n + 1):
-        i = contacts + 2 * body
-        m[i, i + 1] = m[i + 1, i] = -1.0
-    return m
 
 
 def heading_of(qpos: np.ndarray, bend: np.ndarray | None = None) -> np.ndarray:
@@ -132,8 +115,7 @@ class SnakeEnv(EnvBase):
             self.action_spec = Bounded(low=-1.0, high=1.0, shape=(*b, n), dtype=DTYPE)
         sizes = {"observation": observation_size(n), "state": 4 + n, "contact_force": 2 * (n + 1), "obstacle": 2,
                  "curvature": n, "cpg_output": n, "head_position": 2, "head_velocity": 2, "velocity": 2,
-                 "goal_velocity": 1, "goal_position": 2, "tonic_input": n, "kf": 1, "r_goal": 1, "r_att": 1, "r_rep": 1,
-                 "r_fail": 1}
+                 "goal_velocity": 1, "goal_position": 2, "tonic_input": n, "kf": 1, "r_goal": 1, "r_att": 1, "r_rep": 1}
         spec = {k: Unbounded(shape=(*b, sizes[k]), dtype=DTYPE) for k in VECTOR_KEYS}
         spec.update({k: Binary(n=1, shape=(*b, 1), dtype=torch.bool) for k in FLAG_KEYS})
         spec["failure"] = Categorical(3, shape=(*b, 1), dtype=torch.int64)
@@ -242,7 +224,7 @@ class SnakeEnv(EnvBase):
                             zeros, np.zeros((N, 2)))
         out["velocity"], out["goal_velocity"], out["head_contact"] = np.zeros((N, 2)), zeros, no
         out.update(self._flags(no, no, np.zeros(N, dtype=np.int64), no))
-        out.update({"r_goal": zeros, "r_att": zeros, "r_rep": zeros, "r_fail": zeros,
+        out.update({"r_goal": zeros, "r_att": zeros, "r_rep": zeros,
                     "tonic_input": np.full((self.num_envs, self.n), 0.5),
                     "kf": np.full((self.num_envs, 1), self.cfg.cpg.kf_max)})
         done = torch.zeros(self.num_envs, 1, dtype=torch.bool)
@@ -299,13 +281,10 @@ class SnakeEnv(EnvBase):
         total, r_goal, r_att, r_rep = apf.apf_reward(self.cfg.reward, self.position, velocity, self.task.goal,
                                                      self.obstacles, self.cfg.obstacles.radius, rho, theta,
                                                      self.radii, level, reached)
-        speed = np.linalg.norm(velocity, axis=1)
         to_goal = (self.task.goal - self.position) / np.maximum(rho, 1e-9)[:, None]
         head_contact = touch[:, :4].sum(axis=1) > 0
         goal_velocity = (velocity * to_goal).sum(1)
-        jammed, failure = update_rules(self.cfg, self.task, head_contact, speed, goal_velocity, reached)
-        r_fail = apf.failure_penalty(self.cfg.reward, failure != FAILURE_NONE)
-        total = total + r_fail
+        jammed, failure = update_rules(self.cfg, self.task, head_contact, goal_velocity, reached)
         self.task.steps += 1
         truncated = self.task.steps >= self.cfg.episode_steps
 
@@ -320,7 +299,7 @@ class SnakeEnv(EnvBase):
         out = self._observe(touch, curvature_rad, psi_end, rho_dot, theta_dot, head_velocity)
         out["velocity"], out["goal_velocity"], out["head_contact"] = velocity, goal_velocity, head_contact
         out.update(self._flags(jammed, reached, failure, diverged))
-        out.update({"r_goal": r_goal, "r_att": r_att, "r_rep": r_rep, "r_fail": r_fail, "tonic_input": u_e, "kf": kf})
+        out.update({"r_goal": r_goal, "r_att": r_att, "r_rep": r_rep, "tonic_input": u_e, "kf": kf})
         out["reward"] = total
         done = torch.from_numpy(truncated).unsqueeze(-1)
         return self._to_tensordict(out, done=done, terminated=torch.zeros_like(done), truncated=done.clone())

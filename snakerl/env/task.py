@@ -6,18 +6,14 @@ along the goal direction negative for more than ``missing_steps`` steps). Either
 obstacle field between the snake and that goal, is sampled from the snake's current pose; the episode itself
 ends only on its step budget.
 
-"Stuck" has several readings of the paper's "head joint is jammed and its linear velocity stays lower than
-v0 over 300 ms" (``snakerl.config.JAM_READINGS``; ``env.jam.reading`` picks the one the env enforces, evaluation reports
-them all):
-
-- ``gait_mean`` (default): the head touched an obstacle within the last ``jam_time`` and the centre-of-mass
-  velocity along the goal direction, averaged over the last ``jam_time + starvation_time``, is below v0.
-  The paper's "linear velocity" is the one along the goal direction (its missing rule says so), and an
-  undulating body's velocity swings within every gait cycle, so it is averaged over the time a jam takes
-  to starve; the head's contact flickers with the same wave, so a touch counts for ``jam_time``. A wedged
-  snake whose wave keeps it swinging in place starves under this reading and under no other.
-- ``contact_speed``: head in contact on this step and centre-of-mass speed below v0 (the reading used before).
-- ``contact_goal_velocity``: head in contact on this step and goal-direction velocity below v0.
+"Stuck", the paper's "head joint is jammed and its linear velocity stays lower than v0 over 300 ms", is read
+as: the head touched an obstacle within the last ``jam_time`` and the centre-of-mass velocity along the goal
+direction, averaged over the last ``jam_time + starvation_time``, is below v0. The paper's "linear velocity" is
+the one along the goal direction (its missing rule says so), and an undulating body's velocity swings within
+every gait cycle, so it is averaged over the time a jam takes to starve; the head's contact flickers with the
+same wave, so a touch counts for ``jam_time``. A wedged snake whose wave keeps it swinging in place starves
+under this reading. Two instantaneous readings (head contact with centre-of-mass speed, or with goal-direction
+velocity, below v0 on the same step) were measured beside it and retired (docs/research_log.md).
 """
 
 from __future__ import annotations
@@ -26,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from snakerl.arenas import LAYOUTS
 from snakerl.config import EnvConfig
 
 FAILURE_NONE, FAILURE_STARVATION, FAILURE_MISSED = 0, 1, 2
@@ -36,21 +33,16 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
 
 
 def obstacle_field(cfg: EnvConfig, start: np.ndarray, goal: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Obstacle centres [N, rows*cols, 2]: a grid centred on the start-goal segment, rows across the path.
-
-    ``spacing`` is the free gap between neighbouring cylinders (the paper's 'base distance'), so the centre
-    pitch is spacing + 2 radius; each coordinate gets N(0, noise_std) noise clipped to +-noise_clip.
-    """
+    """Obstacle centres [N, posts, 2]: the layout's posts (snakerl.arenas), its field centred at
+    ``field_position`` of the start-goal segment and turned along it; each coordinate gets N(0, noise_std) noise
+    clipped to +-noise_clip."""
     ob = cfg.obstacles
-    pitch = ob.spacing + 2 * ob.radius
-    along = (np.arange(ob.rows) - (ob.rows - 1) / 2) * pitch
-    across = (np.arange(ob.cols) - (ob.cols - 1) / 2) * pitch
-    grid = np.stack(np.meshgrid(along, across, indexing="ij"), axis=-1).reshape(-1, 2)  # (along, across)
+    local = LAYOUTS[ob.layout].place(ob, start.shape[0], rng)  # (along, across)
     direction = goal - start
     direction /= np.linalg.norm(direction, axis=-1, keepdims=True)
     normal = np.stack((-direction[:, 1], direction[:, 0]), axis=-1)
     centre = start + ob.field_position * (goal - start)
-    points = centre[:, None] + grid[None, :, :1] * direction[:, None] + grid[None, :, 1:] * normal[:, None]
+    points = centre[:, None] + local[..., :1] * direction[:, None] + local[..., 1:] * normal[:, None]
     noise = np.clip(ob.noise_std * rng.standard_normal(points.shape), -ob.noise_clip, ob.noise_clip)
     return points + noise
 
@@ -61,7 +53,7 @@ class TaskState:
 
     goal: np.ndarray  # [N, 2]
     level: np.ndarray  # [N] curriculum level (index into accept_radii)
-    jam_timer: np.ndarray  # s stuck (see JAM_READINGS)
+    jam_timer: np.ndarray  # s stuck
     miss_count: np.ndarray  # consecutive steps moving away from the goal
     steps: np.ndarray  # steps in this episode
     since_contact: np.ndarray  # control steps since the head last touched an obstacle
@@ -103,30 +95,22 @@ def sample_goals(cfg: EnvConfig, position: np.ndarray, heading: np.ndarray, rng:
     return position + g.distance * np.stack((np.cos(direction), np.sin(direction)), axis=-1)
 
 
-def update_rules(cfg: EnvConfig, task: TaskState, head_contact: np.ndarray, speed: np.ndarray,
-                 goal_speed: np.ndarray, reached: np.ndarray, reading: str | None = None
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Advance the jam/starvation/missing timers one control step under ``reading`` (default
-    ``cfg.jam.reading``); ``speed`` is the centre-of-mass speed, ``goal_speed`` its goal-direction velocity.
-    Returns (jammed, failure code)."""
+def update_rules(cfg: EnvConfig, task: TaskState, head_contact: np.ndarray, goal_speed: np.ndarray,
+                 reached: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Advance the jam/starvation/missing timers one control step; ``goal_speed`` is the centre of mass's
+    goal-direction velocity. Returns (jammed, failure code)."""
     dt, jam = cfg.control_dt, cfg.jam
-    reading = reading or jam.reading
     task.since_contact = np.where(head_contact, 0, task.since_contact + 1)
     ring = task.goal_speed_history
     ring[np.arange(ring.shape[0]), task.goal_speed_count % ring.shape[1]] = goal_speed
     task.goal_speed_count += 1
-    if reading == "gait_mean":
-        touched = task.since_contact < max(1, round(jam.jam_time / dt))
-        stuck = touched & (task.mean_goal_speed() < jam.v0)
-    elif reading == "contact_goal_velocity":
-        stuck = head_contact & (goal_speed < jam.v0)
-    else:
-        stuck = head_contact & (speed < jam.v0)
+    touched = task.since_contact < max(1, round(jam.jam_time / dt))
+    stuck = touched & (task.mean_goal_speed() < jam.v0)
     task.jam_timer = np.where(stuck, task.jam_timer + dt, 0.0)
     jammed = task.jam_timer >= jam.jam_time - 1e-9
     jammed_for = np.where(jammed, task.jam_timer - jam.jam_time, 0.0)  # time spent jammed so far
     task.miss_count = np.where(goal_speed < 0, task.miss_count + 1, 0)
-    failure = np.full(speed.shape, FAILURE_NONE)
+    failure = np.full(goal_speed.shape, FAILURE_NONE)
     failure[task.miss_count > jam.missing_steps] = FAILURE_MISSED
     failure[jammed_for >= jam.starvation_time - 1e-9] = FAILURE_STARVATION
     failure[reached] = FAILURE_NONE

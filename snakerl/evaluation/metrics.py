@@ -2,7 +2,7 @@
 
 The paper's columns are open to readings; the defaults (``DEFAULT_READINGS``, README "Metric readings") are:
 
-- jam ratio = time jammed / task time, jammed under ``env.jam.reading`` (snakerl.env.task);
+- jam ratio = time jammed / task time, jammed as snakerl.env.task reads it;
 - average linear velocity = the head's path length / task time (``head_path``): the head is what the task
   tracks, and its path is what the paper's own numbers imply (0.139 m/s x 36.1 s = 5.0 m of path per 2 m
   goal); ``com_path`` (the centre of mass's path) is reported beside it;
@@ -18,6 +18,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
+from snakerl.arenas import field_name
 
 PAPER_TABLE_I = {  # the paper's Table I, for comparison only
     "obstacle_aware_ppoc_cpg": {"jam_ratio": 0.165, "avg_linear_velocity": 0.139, "success_rate": 0.91,
@@ -69,7 +71,7 @@ def failure_counts(rec: dict) -> dict[str, int]:
 
 def summarise(rec: dict, seed: int = 0) -> dict:
     """One controller's row: the default readings with 95% bootstrap intervals over tests, the failures, and
-    the other readings (``readings``: per jam reading, per velocity reading, per time-per-goal reading)."""
+    the other readings (``readings``: per velocity reading, per time-per-goal reading)."""
     n = rec["success"].shape[0]
     point = _metrics(rec, np.arange(n))
     rng = np.random.default_rng(seed)
@@ -78,8 +80,6 @@ def summarise(rec: dict, seed: int = 0) -> dict:
               float(np.nanpercentile([s[k] for s in samples], 97.5))] for k in METRICS}
     everything = np.arange(n)
     readings = {
-        "jam": {name: _metrics(r, everything) | {"failures": failure_counts(r)}
-                for name, r in rec.get("readings", {}).items()},
         "velocity": {v: _metrics(rec, everything, velocity=v)["avg_linear_velocity"] for v in VELOCITY_READINGS},
         "time_per_goal": {t: _metrics(rec, everything, time_per_goal=t)["avg_time_per_goal"] for t in TIME_READINGS},
     }
@@ -129,7 +129,7 @@ def r2_response(samples: np.ndarray) -> dict:
 
 def scenario_text(env_cfg) -> str:
     ob, goal = env_cfg.obstacles, env_cfg.goal
-    field = f"{ob.rows}x{ob.cols} field" if ob.enabled else "no obstacles"
+    field = f"{field_name(ob)} field" if ob.enabled else "no obstacles"
     return (f"{env_cfg.scenario} scenario: {field}, goal {goal.distance:g} m at {goal.angle_min_deg:g}-"
             f"{goal.angle_max_deg:g} deg, accepting radius {goal.accept_radii[goal.level]:g} m")
 
@@ -157,7 +157,7 @@ def write_table(metrics: dict, path: Path, paper: bool) -> None:
         if paper and name in PAPER_TABLE_I:
             lines.append(f"| {name} (paper) | " + " | ".join(f"{PAPER_TABLE_I[name][k]}" for k in METRICS) + " | |")
     d = metrics["default_readings"]
-    lines += ["", f"Readings: jam `{d['jam']}`, velocity `{d['velocity']}`, time per goal `{d['time_per_goal']}` "
+    lines += ["", f"Readings: velocity `{d['velocity']}`, time per goal `{d['time_per_goal']}` "
               "(README, Metric readings). Failures: starvation / missed / timeout at the step limit (in brackets "
               "the stalled timeouts: head moved less than v0 x 30 s net in its last 30 s), over all tests."]
     if metrics["paired"]:
@@ -173,17 +173,10 @@ def write_table(metrics: dict, path: Path, paper: bool) -> None:
         for key, label in (("head_u2", "mean u2 (R2)"), ("head_u", "mean u (mixed)"), ("steps", "steps")):
             lines.append(f"| {label} | " + " | ".join(str(r2[key][c]) if key == "steps" else _cell(r2[key][c])
                                                       for c in R2_CASES) + " |")
-    lines += ["", "Other readings (success / jam ratio / failures s-m-t under each jam reading; velocity by path; "
-              "time per goal):", "",
-              "| Method | " + " | ".join(f"jam `{r}`" for r in next(iter(rows.values()))["readings"]["jam"])
-              + " | velocity head / CoM | time per goal successes / total over goals |",
-              "|---" * (2 + len(next(iter(rows.values()))["readings"]["jam"]) + 1) + "|"]
+    lines += ["", "Other readings (velocity by path; time per goal):", "",
+              "| Method | velocity head / CoM | time per goal successes / total over goals |", "|---|---|---|"]
     for name, m in rows.items():
-        jam = m["readings"]["jam"]
-        cells = [f"{_cell(r['success_rate'])} / {_cell(r['jam_ratio'])} / {r['failures']['starvation']}-"
-                 f"{r['failures']['missed']}-{r['failures']['timeout']}" for r in jam.values()]
         v, t = m["readings"]["velocity"], m["readings"]["time_per_goal"]
-        cells.append(f"{_cell(v['head_path'])} / {_cell(v['com_path'])}")
-        cells.append(f"{_cell(t['successes'])} / {_cell(t['total_over_goals'])}")
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append(f"| {name} | {_cell(v['head_path'])} / {_cell(v['com_path'])} | "
+                     f"{_cell(t['successes'])} / {_cell(t['total_over_goals'])} |")
     path.write_text("\n".join(lines) + "\n")

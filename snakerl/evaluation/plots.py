@@ -34,6 +34,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
 from snakerl import make_env  # noqa: E402
+from snakerl.arenas import field_name  # noqa: E402
 from snakerl.config import Config, EnvConfig  # noqa: E402
 from snakerl.training.checkpoint import load, write_text_atomic  # noqa: E402
 from snakerl.training.loop import CHECKPOINT  # noqa: E402
@@ -379,7 +380,7 @@ def _plot_r2_histograms(axes, r2: dict) -> None:
 def scenario_tag(env_cfg: EnvConfig) -> str:
     """A file-name tag of the scenario a figure shows, e.g. ``test_5x6_goal2m_0-90deg_r0.1``."""
     ob, goal = env_cfg.obstacles, env_cfg.goal
-    field = f"{ob.rows}x{ob.cols}" if ob.enabled else "free"
+    field = field_name(ob)
     return (f"{env_cfg.scenario}_{field}_goal{goal.distance:g}m_{goal.angle_min_deg:g}-{goal.angle_max_deg:g}deg"
             f"_r{goal.accept_radii[goal.level]:g}")
 

@@ -7,15 +7,15 @@ pressure noise. Policies act deterministically.
 
 A task ends at its first success, starvation or miss; one still running after ``budget.eval_max_steps``
 control steps is a timeout, counted apart from the paper's two failure modes. The env runs with
-``failures_end_tasks`` off and the runner applies the task rules itself, once per reading of "jammed"
-(``JAM_READINGS``, the env's own ``update_rules``): the motion before a test's end does not depend on the
-rules, so one rollout gives every reading exactly, and the default reading (``env.jam.reading``) makes the
-main numbers. A timeout is also marked *stalled* when the head's net displacement over its last
+``failures_end_tasks`` off and the runner applies the task rules itself (the env's own ``update_rules``), so
+that a test's end is the first of its success and its failure, and the env keeps stepping it only while it
+runs. A timeout is also marked *stalled* when the head's net displacement over its last
 ``STALL_WINDOW_S`` stayed below the jam speed v0.
 
 Besides the paper's three rows (``PAPER_ROWS``), every evaluation runs the ablations that say what R2 adds
 on the same tasks: the single-player C1, the fictitious-play pair with R2 held at u2 = 0.5 and the
 fictitious-play C1 without mixing; ``PAIRED`` lists the paired differences reported with bootstrap intervals.
+Every registered controller trained by ``stage=train`` (its directory ``train_<name>``) gets a row of its own.
 """
 
 from __future__ import annotations
@@ -29,28 +29,35 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from snakerl import make_env
-from snakerl.config import JAM_READINGS, Config, ConfigError, EnvConfig, EventConfig, MixingConfig
+from snakerl.config import Config, ConfigError, EnvConfig, EventConfig, MixingConfig
 from snakerl.env.task import FAILURE_NONE, TaskState, gait_window_steps, update_rules
 from snakerl.evaluation.metrics import (METRICS, paired_difference, pool_tests, r2_response, scenario_text, summarise,
                                         write_table)
 from snakerl.machine import fingerprint
-from snakerl.policies import build_controller, hold_r2_neutral
+from snakerl.controllers import CONTROLLERS as REGISTERED
+from snakerl.controllers import as_controller, build_controller, hold_r2_neutral, load_networks, spec_of
 from snakerl.training.checkpoint import write_text_atomic
 from snakerl.training.rundir import recorded_settings
-from snakerl.training.stages import FINAL_FILES, load_networks
 
 
 @dataclass(frozen=True)
 class Case:
     """One evaluated controller: how its policy is built and where its networks come from."""
 
-    kind: str  # controller config name the networks are built with
+    kind: str  # the registered controller the networks are built as
     stage: str  # stage directory holding the networks
-    networks: tuple[str, ...]
+    networks: tuple[str, ...] | None = None  # None: all of the controller's networks
     r2_neutral: bool = False  # R2's tonic output held at u2 = 0.5 (the mixer unchanged)
 
+    def trained(self, run: Path) -> bool:
+        """Whether ``run`` holds this row's networks."""
+        spec = REGISTERED[self.kind]
+        files = {spec.file_of(self.kind, n) for n in self.networks} if self.networks else (
+            set(spec.files.values()) if spec.files else {f"{self.kind}.pt"})
+        return all((run / self.stage / f).exists() for f in files)
 
-CONTROLLERS = {
+
+ROWS = {  # the paper's rows and the ablations that say what R2 adds
     "obstacle_aware_ppoc_cpg": Case("contact_aware", "fictitious_play", ("c1", "r2_actor", "r2_critic")),
     "obstacle_free_ppoc_cpg": Case("ppoc_cpg", "pretrain", ("c1",)),
     "vanilla_ppo": Case("vanilla_ppo", "vanilla", ("vanilla_actor", "vanilla_critic")),
@@ -67,17 +74,34 @@ PAIRED = {
     "aware_minus_free": ("obstacle_aware_ppoc_cpg", "obstacle_free_ppoc_cpg"),
     "aware_minus_single_player_damped": ("obstacle_aware_ppoc_cpg", "single_player_damped"),
 }
+
+
+def row(name: str) -> Case:
+    """Row ``name``: one of ``ROWS``, or a registered controller trained alone (``train_<name>/``)."""
+    if name in ROWS:
+        return ROWS[name]
+    if name in REGISTERED:
+        return Case(name, f"train_{name}")
+    raise ConfigError(f"row={name!r} is invalid: allowed {'|'.join([*ROWS, *REGISTERED])}")
+
+
+def cases(cfg: Config) -> dict[str, Case]:
+    """The paper's rows, then one row per registered controller trained alone by ``stage=train``."""
+    spec_of(cfg.controller)  # registers a plugin controller the command line names
+    return {name: row(name) for name in [*ROWS, *(n for n in REGISTERED if n not in ROWS)]}
+
+
 FAILURE_TIMEOUT = 3
 STALL_WINDOW_S = 30.0
 TRACE_KEYS = ("head_position", "reward", "contact_force", "obstacle", "tonic_c1", "tonic_r2", "tonic_mixed", "kf",
               "curvature", "event", "option", "beta")
 
 
-class ReadingTracker:
-    """The task rules under one reading of "jammed", applied to a batch of tests as their signals arrive."""
+class TaskTracker:
+    """The task rules applied to a batch of tests as their signals arrive: which still run, how each ended."""
 
-    def __init__(self, env_cfg: EnvConfig, tests: int, reading: str):
-        self.cfg, self.reading = env_cfg, reading
+    def __init__(self, env_cfg: EnvConfig, tests: int):
+        self.cfg = env_cfg
         self.task = TaskState.zeros(tests, 0, gait_window_steps(env_cfg))
         self.active = np.ones(tests, dtype=bool)
         self.success = np.zeros(tests, dtype=bool)
@@ -88,8 +112,8 @@ class ReadingTracker:
         self.com_path = np.zeros(tests)
         self.reward = np.zeros(tests)
 
-    def step(self, head_contact, speed, goal_speed, reached, head_step, com_step, reward) -> None:
-        jammed, failed = update_rules(self.cfg, self.task, head_contact, speed, goal_speed, reached, self.reading)
+    def step(self, head_contact, goal_speed, reached, head_step, com_step, reward) -> None:
+        jammed, failed = update_rules(self.cfg, self.task, head_contact, goal_speed, reached)
         a = self.active
         self.steps[a] += 1
         self.jam_steps[a] += jammed[a]
@@ -111,14 +135,12 @@ class ReadingTracker:
 
 
 def run_tests(env_cfg: EnvConfig, policy, tests: int, max_steps: int, seed: int, traces: int = 0) -> dict:
-    """Roll ``tests`` tasks. Returns, per reading of "jammed", per-test arrays (``readings``; the default
-    reading's also at the top level), the head-link R2 samples on triggered steps (``r2``), and for the first
-    ``traces`` tests per-step traces (``active`` under the default reading)."""
+    """Roll ``tests`` tasks. Returns per-test arrays, the head-link R2 samples on triggered steps (``r2``), and
+    for the first ``traces`` tests per-step traces (with ``active``: the test still running)."""
     env = make_env(replace(env_cfg, episode_steps=max_steps + 1, failures_end_tasks=False), num_envs=tests,
                    seed=seed)
     dt = env_cfg.control_dt
-    trackers = {r: ReadingTracker(env_cfg, tests, r) for r in JAM_READINGS}
-    default = trackers[env_cfg.jam.reading]
+    tracker = TaskTracker(env_cfg, tests)
     r2_samples: list[np.ndarray] = []  # [steps, 3] rows (f1, u2, u) of triggered, still-running steps
     trace: list[dict] = []
     td = env.reset()
@@ -128,31 +150,26 @@ def run_tests(env_cfg: EnvConfig, policy, tests: int, max_steps: int, seed: int,
             td = env.step(policy(td))
             nxt = td.get("next")
             if "tonic_r2" in td.keys():
-                on = default.active & td.get("event").squeeze(-1).numpy()
+                on = tracker.active & td.get("event").squeeze(-1).numpy()
                 r2_samples.append(np.stack((td.get("contact_force")[:, 0].numpy()[on],
                                             td.get("tonic_r2")[:, 0].numpy()[on],
                                             td.get("tonic_mixed")[:, 0].numpy()[on]), axis=1))
             if traces:
                 trace.append({k: _value(td, k)[:traces].copy() for k in TRACE_KEYS if _value(td, k) is not None}
-                             | {"active": default.active[:traces].copy()})
+                             | {"active": tracker.active[:traces].copy()})
             head = nxt.get("head_position").numpy().astype(np.float64)
             speed = np.linalg.norm(nxt.get("velocity").numpy().astype(np.float64), axis=-1)
-            signals = (nxt.get("head_contact").squeeze(-1).numpy(), speed,
-                       nxt.get("goal_velocity").squeeze(-1).numpy().astype(np.float64),
-                       nxt.get("goal_reached").squeeze(-1).numpy(), np.linalg.norm(head - positions[-1], axis=-1),
-                       speed * dt, nxt.get("reward").squeeze(-1).numpy().astype(np.float64))
+            tracker.step(nxt.get("head_contact").squeeze(-1).numpy(),
+                         nxt.get("goal_velocity").squeeze(-1).numpy().astype(np.float64),
+                         nxt.get("goal_reached").squeeze(-1).numpy(), np.linalg.norm(head - positions[-1], axis=-1),
+                         speed * dt, nxt.get("reward").squeeze(-1).numpy().astype(np.float64))
             positions.append(head)
-            for tracker in trackers.values():
-                tracker.step(*signals)
-            running = np.logical_or.reduce([t.active for t in trackers.values()])
-            if not running.any():
+            if not tracker.active.any():
                 break
-            env.hold(~running)  # a test that ended under every reading needs no more physics
+            env.hold(~tracker.active)  # a test that has ended needs no more physics
             td = env.step_mdp(td)  # the env's precomputed step_mdp, the one collectors use
-    stacked = np.stack(positions)
-    readings = {r: t.record(stacked, dt, env_cfg.jam.v0) for r, t in trackers.items()}
     r2 = np.concatenate(r2_samples) if r2_samples else None
-    return readings[env_cfg.jam.reading] | {"readings": readings, "r2": r2, "trace": trace, "dt": dt}
+    return tracker.record(np.stack(positions), dt, env_cfg.jam.v0) | {"r2": r2, "trace": trace, "dt": dt}
 
 
 def stalled(positions: np.ndarray, steps: np.ndarray, timed_out: np.ndarray, window: int,
@@ -173,16 +190,17 @@ def _value(td, key):
 
 
 def case_env(name: str, env_cfg: EnvConfig) -> EnvConfig:
-    """The env a controller runs in: vanilla PPO drives the chambers directly."""
-    return replace(env_cfg, actuation="direct") if CONTROLLERS[name].kind == "vanilla_ppo" else env_cfg
+    """The env row ``name``'s controller runs in: its spec's actuation (vanilla PPO drives the chambers)."""
+    return replace(env_cfg, actuation=REGISTERED[row(name).kind].actuation)
 
 
 def controller_policy(name: str, cfg: Config, env_cfg: EnvConfig, stage_root: Path, stage_dir: Path | None = None):
-    """The policy of controller ``name`` with its networks from ``stage_root/<its stage>`` (or ``stage_dir``)."""
-    case = CONTROLLERS[name]
+    """The policy of row ``name`` with its networks from ``stage_root/<its stage>`` (or ``stage_dir``)."""
+    case = row(name)
     check_trained_settings(cfg, env_cfg, stage_root)
-    controller = build_controller(replace(cfg.controller, name=case.kind), env_cfg)
-    load_networks(controller, stage_dir or stage_root / case.stage, list(case.networks))
+    controller_cfg = cfg.controller if case.kind == cfg.controller.name else as_controller(cfg.controller, case.kind)
+    controller = build_controller(controller_cfg, env_cfg)
+    load_networks(controller, stage_dir or stage_root / case.stage, list(case.networks) if case.networks else None)
     return hold_r2_neutral(controller) if case.r2_neutral else controller.policy
 
 
@@ -205,46 +223,51 @@ def check_trained_settings(cfg: Config, env_cfg: EnvConfig, run: Path) -> None:
 
 
 def evaluate_one(cfg: Config, env_cfg: EnvConfig, run: Path, tests: int, seed: int,
-                 names: tuple[str, ...] = tuple(CONTROLLERS)) -> dict:
-    """Every controller of ``names`` whose networks ``run`` has, on the same ``tests`` tasks:
-    {name: raw per-test record}."""
+                 rows: dict[str, Case]) -> dict:
+    """Every row of ``rows`` whose networks ``run`` has, on the same ``tests`` tasks: {name: raw per-test record}."""
     records = {}
-    for name in names:
-        case = CONTROLLERS[name]
-        if not (run / case.stage / FINAL_FILES[case.networks[0]]).exists():
+    for name, case in rows.items():
+        if not case.trained(run):
             continue
         env = case_env(name, env_cfg)
         records[name] = run_tests(env, controller_policy(name, cfg, env, run), tests, cfg.budget.eval_max_steps, seed)
     return records
 
 
+def holds_stages(path: Path) -> bool:
+    """Whether ``path`` holds a stage directory of a row (the paper's or a ``train_<name>`` one)."""
+    return any((path / case.stage).is_dir() for case in ROWS.values()) or any(path.glob("train_*/"))
+
+
 def run_dirs(run_dir: Path) -> list[Path]:
     """The runs under ``run_dir``: itself if it holds stages, else each sub-directory that does (a sweep)."""
-    stage_dirs = {case.stage for case in CONTROLLERS.values()}
-    if any((run_dir / s).is_dir() for s in stage_dirs):
+    if holds_stages(run_dir):
         return [run_dir]
-    runs = sorted(p for p in run_dir.iterdir() if p.is_dir() and any((p / s).is_dir() for s in stage_dirs))
+    runs = sorted(p for p in run_dir.iterdir() if p.is_dir() and holds_stages(p))
     if not runs:
         raise ConfigError(f"run_dir={str(run_dir)!r} is invalid: allowed a run or sweep directory with trained stages")
     return runs
 
 
-def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path, names: tuple[str, ...] = tuple(CONTROLLERS)) -> dict:
-    """Evaluate the controllers ``names`` of every run under ``run_dir``; write metrics.json and table.md.
+def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path, names: tuple[str, ...] | None = None) -> dict:
+    """Evaluate the rows ``names`` (default: every row, :func:`cases`) of every run under ``run_dir``; write
+    metrics.json and table.md.
 
     metrics.json: ``controllers`` (one row per controller: the default readings with 95% intervals, the
     failures and the other readings; for a sweep the mean over runs and each run), ``paired`` (``PAIRED``
     differences on the same tasks, runs pooled, with paired bootstrap intervals), ``r2_response`` (all runs
     pooled) and ``r2_response_by_run``."""
     tests = cfg.tests or cfg.budget.eval_tests
+    rows = cases(cfg)
+    rows = rows if names is None else {name: rows[name] for name in names}
     runs = run_dirs(run_dir)
     for run in runs:  # before any test runs, so that a sweep with one mismatched run costs nothing
         check_trained_settings(cfg, env_cfg, run)
     per_run = {str(r.relative_to(run_dir)) if r != run_dir else ".": evaluate_one(cfg, env_cfg, r, tests, cfg.seed,
-                                                                                names) for r in runs}
-    rows = {run: {name: summarise(rec, seed=cfg.seed) for name, rec in records.items()}
-            for run, records in per_run.items()}
-    controllers = rows["."] if list(rows) == ["."] else mean_over_runs(rows)
+                                                                                rows) for r in runs}
+    summaries = {run: {name: summarise(rec, seed=cfg.seed) for name, rec in records.items()}
+                 for run, records in per_run.items()}
+    controllers = summaries["."] if list(summaries) == ["."] else mean_over_runs(summaries, list(rows))
     paired = {}
     for label, (a, b) in PAIRED.items():
         pairs = [(recs[a], recs[b]) for recs in per_run.values() if a in recs and b in recs]
@@ -256,7 +279,7 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path, names: tuple[st
     metrics = {"controllers": controllers, "paired": paired,
                "r2_response": r2_response(np.concatenate(list(aware.values()))) if aware else None,
                "r2_response_by_run": {run: r2_response(samples) for run, samples in aware.items()},
-               "default_readings": {"jam": env_cfg.jam.reading, "velocity": "head_path",
+               "default_readings": {"velocity": "head_path",
                                     "time_per_goal": "successes"},
                "tests": tests, "seed": cfg.seed, "runs": list(per_run), "scenario": scenario_text(env_cfg),
                "machine": fingerprint()}
@@ -268,10 +291,11 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path, names: tuple[st
     return metrics
 
 
-def mean_over_runs(rows: dict[str, dict]) -> dict:
-    """Each controller's row averaged over the runs that have it, with the spread and each run's row."""
+def mean_over_runs(rows: dict[str, dict], names: list[str] | None = None) -> dict:
+    """Each controller's row (of ``names``, default: every one in the order met) averaged over the runs that
+    have it, with the spread and each run's row."""
     out = {}
-    for name in CONTROLLERS:
+    for name in names or list(dict.fromkeys(n for res in rows.values() for n in res)):
         per = {run: res[name] for run, res in rows.items() if name in res}
         if not per:
             continue
@@ -296,3 +320,41 @@ def _mean_readings(readings: list[dict]) -> dict:
     if isinstance(first, int) and not isinstance(first, bool):
         return int(sum(readings))
     return float(np.nanmean(readings))
+
+
+def stage_policy(stage_dir: Path, env_cfg: EnvConfig | None = None):
+    """The deterministic policy of a trained stage directory, built with the settings its run recorded
+    (run.json; defaults where it has none) for the run's test scenario, or ``env_cfg``: what
+    :func:`snakerl.load_controller` returns. A plugin controller must be registered first (a config naming it,
+    e.g. ``snakerl.compose(["controller=NAME"])`` with its YAML on Hydra's search path): nothing recorded in a
+    run directory is imported."""
+    from snakerl import compose
+    from snakerl.controllers import Deterministic
+    from snakerl.training.rundir import schema_defaults
+
+    stage_dir = Path(stage_dir)
+    name = next((n for n, c in ROWS.items() if c.stage == stage_dir.name), None)
+    if name is None and stage_dir.name.startswith("train_"):
+        name = stage_dir.name[len("train_"):]
+    if name is None or not stage_dir.is_dir():
+        raise ConfigError(f"stage_dir={str(stage_dir)!r} is invalid: allowed a trained stage directory "
+                          f"({'|'.join(sorted({c.stage for c in ROWS.values()}))}|train_<controller>)")
+    recorded = recorded_settings(stage_dir.parent) or {}
+    known = schema_defaults()
+    overrides = [f"{key}={_override_value(value)}" for key, value in recorded.items()
+                 if key.startswith("controller.") and key in known and not key.startswith("controller._target_")]
+    cfg = compose(overrides + [f"env.{key[len('env.test.'):]}={_override_value(value)}" for key, value in
+                               recorded.items() if key.startswith("env.test.") and f"env.{key[9:]}" in known
+                               and key != "env.test.scenario"] + ["env=test"])
+    env_cfg = env_cfg or cfg.env
+    case = row(name)
+    env_cfg = case_env(name, env_cfg)
+    controller_cfg = as_controller(cfg.controller, case.kind)
+    controller = build_controller(controller_cfg, env_cfg)
+    load_networks(controller, stage_dir, list(case.networks) if case.networks else None)
+    return Deterministic(hold_r2_neutral(controller) if case.r2_neutral else controller.policy)
+
+
+def _override_value(value) -> str:
+    """A recorded setting as the value of a Hydra override."""
+    return json.dumps(value) if value is None or isinstance(value, (list, bool)) else str(value)

@@ -8,7 +8,7 @@ Terms, each returned under a ``loss_*`` key like torchrl's losses:
 - ``loss_termination``: the termination gradient beta(s, o_prev) (A_Omega(s, o_prev) + deliberation cost),
   A_Omega = Q(s, o_prev) - V(s), on the steps that had a previous option;
 - ``loss_entropy``: minus the entropy bonuses of the intra-option Gaussian and of pi_Omega (pi_Omega's on every
-  step, or with ``option_entropy_steps=decisions`` only on the steps its surrogate covers);
+  step);
 - ``loss_critic``: the option-value critic Q(s, o) regressed on the GAE value targets of the option taken.
 """
 
@@ -19,7 +19,7 @@ from tensordict import TensorDict, TensorDictBase
 from torch import nn
 
 from snakerl.config import PPOConfig
-from snakerl.policies.c1 import OptionCriticC1, normal_entropy, normal_log_prob
+from snakerl.controllers.c1 import OptionCriticC1, normal_entropy, normal_log_prob
 
 
 def _clipped_surrogate(log_ratio: torch.Tensor, advantage: torch.Tensor, eps: float) -> torch.Tensor:
@@ -64,8 +64,7 @@ class PPOCLoss(nn.Module):
 
         entropy = normal_entropy(std).sum(-1).mean()
         option_entropy = -(log_pi_omega.exp() * log_pi_omega).sum(-1, keepdim=True)
-        option_entropy = _masked_mean(option_entropy, switched) if cfg.option_entropy_steps == "decisions" \
-            else option_entropy.mean()
+        option_entropy = option_entropy.mean()
         loss_entropy = -(cfg.entropy_coef * entropy + cfg.option_entropy_coef * option_entropy)
 
         q_taken = q.gather(-1, option)

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from snakerl.arenas import obstacle_count
 from snakerl.config import EnvConfig
 
 GROUND_BIT, BODY_BIT = 1, 2  # wheels collide with the ground, bodies, links (and wheels) with obstacles
@@ -124,7 +125,7 @@ def build_snake(cfg: EnvConfig) -> SnakeModel:
         act.ctrllimited = True
         act.ctrlrange = [-r.pneumatics.max_torque, r.pneumatics.max_torque]
 
-    n_obstacles = cfg.obstacles.rows * cfg.obstacles.cols if cfg.obstacles.enabled else 0
+    n_obstacles = obstacle_count(cfg.obstacles)
     for j in range(n_obstacles):
         ob = spec.worldbody.add_body(name=f"obstacle{j}", mocap=True, pos=PARKED.tolist())
         g = ob.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[cfg.obstacles.radius, 0.04, 0],

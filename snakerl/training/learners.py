@@ -17,9 +17,9 @@ from torchrl.data.replay_buffers import SamplerWithoutReplacement
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
-from snakerl.config import PPOConfig
+from snakerl.config import ConfigError, PPOConfig
 from snakerl.losses.ppoc import PPOCLoss
-from snakerl.policies import C1ArrivalValue, Controller
+from snakerl.controllers import CONTROLLERS, C1ArrivalValue, Controller, Player
 
 logging.getLogger("torchrl").setLevel(logging.WARNING)  # quiet the storage-initialised notices
 
@@ -28,7 +28,7 @@ class Learner:
     """Trains ``params`` with ``loss``; ``actor_mask`` names a boolean key restricting the policy terms."""
 
     def __init__(self, name: str, loss: nn.Module, value_module: nn.Module, value_key: str, params: list,
-                 cfg: PPOConfig, actor_mask: str | None = None, critic_loss=None, critic_params: list | None = None):
+                 cfg: PPOConfig, actor_mask: str | None = None, critic_loss=None):
         self.name = name
         self.loss = loss
         self.cfg = cfg
@@ -37,12 +37,10 @@ class Learner:
         self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=value_module, average_gae=False)
         self.gae.set_keys(value=value_key)
         self.params = params
-        self.critic_params = critic_params if critic_params is not None else params
         self.optimizer = torch.optim.Adam(params, lr=cfg.lr)
 
-    def update(self, batch: TensorDictBase, critic_only: bool = False) -> dict[str, float]:
-        """One PPO update from ``batch``; ``critic_only``: only the critic's term and parameters (the players'
-        policies frozen, as in fictitious play's evaluation phase)."""
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """One PPO update from ``batch``."""
         with torch.no_grad():
             self.gae(batch)
         flat = batch.reshape(-1)
@@ -59,13 +57,10 @@ class Learner:
         for _ in range(self.cfg.epochs):
             for _ in range(max(1, flat.shape[0] // self.cfg.minibatch_size)):
                 terms = self._losses(buffer.sample())
-                if critic_only:
-                    terms = {"loss_critic": terms["loss_critic"]}
                 total = sum(v for k, v in terms.items() if k.startswith("loss_"))
                 self.optimizer.zero_grad(set_to_none=True)
                 total.backward()
-                torch.nn.utils.clip_grad_norm_(self.critic_params if critic_only else self.params,
-                                               self.cfg.max_grad_norm)
+                torch.nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
                 self.optimizer.step()
                 for k, v in terms.items():
                     sums[k] = sums.get(k, 0.0) + float(v.detach())
@@ -91,27 +86,21 @@ class Learner:
         self.optimizer.load_state_dict(state["optimizer"])
 
 
-def _clip_ppo(actor, critic, cfg: PPOConfig, action: str, log_prob: str, value: str) -> ClipPPOLoss:
+def make_learner(controller: Controller, player: Player | str, cfg: PPOConfig) -> Learner:
+    """The learner of ``player`` (or of the player of that name in the controller's spec): PPOC for C1,
+    torchrl's clipped PPO otherwise, its policy terms restricted to ``player.mask`` where it names one (R2: the
+    triggered steps)."""
+    if isinstance(player, str):
+        player = CONTROLLERS[controller.name].player(player)
+    actor = controller[player.actor]
+    if player.loss == "ppoc":
+        return Learner(player.name, PPOCLoss(actor, cfg), C1ArrivalValue(actor), player.value_key,
+                       list(actor.parameters()), cfg)
+    if player.loss != "ppo":
+        raise ConfigError(f"player {player.name}: loss={player.loss!r} is invalid: allowed ppo|ppoc")
+    critic = controller[player.critic]
     loss = ClipPPOLoss(actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coef,
                        critic_coeff=cfg.critic_coef, normalize_advantage=False)
-    loss.set_keys(action=action, sample_log_prob=log_prob, value=value)
-    return loss
-
-
-def make_learner(controller: Controller, player: str, cfg: PPOConfig) -> Learner:
-    """The learner of ``player``: "C1" (PPOC), "R2" (PPO on triggered steps) or "vanilla" (PPO)."""
-    if player == "C1":
-        c1 = controller["c1"]
-        return Learner("C1", PPOCLoss(c1, cfg), C1ArrivalValue(c1), "c1_value", list(c1.parameters()), cfg,
-                       critic_params=list(c1.critic.parameters()))
-    if player == "R2":
-        actor, critic = controller["r2_actor"], controller["r2_critic"]
-        loss = _clip_ppo(actor, critic, cfg, "r2_action", "r2_log_prob", "r2_value")
-        return Learner("R2", loss, critic, "r2_value", list(loss.parameters()), cfg, actor_mask="event",
-                       critic_params=list(critic.parameters()),
-                       critic_loss=loss.loss_critic)
-    if player == "vanilla":
-        actor, critic = controller["vanilla_actor"], controller["vanilla_critic"]
-        loss = _clip_ppo(actor, critic, cfg, "action", "action_log_prob", "state_value")
-        return Learner("vanilla", loss, critic, "state_value", list(loss.parameters()), cfg)
-    raise ValueError(f"player={player!r} is invalid: allowed C1|R2|vanilla")
+    loss.set_keys(action=player.action_key, sample_log_prob=player.log_prob_key, value=player.value_key)
+    return Learner(player.name, loss, critic, player.value_key, list(loss.parameters()), cfg, actor_mask=player.mask,
+                   critic_loss=loss.loss_critic if player.mask else None)

@@ -29,7 +29,7 @@ from tqdm import tqdm
 from snakerl.config import BudgetConfig, CollectorConfig
 from snakerl.env.snake_env import SnakeEnv
 from snakerl.machine import fingerprint
-from snakerl.policies import Controller
+from snakerl.controllers import Controller
 from snakerl.training.checkpoint import CheckpointError, load, load_into, save_atomic, write_text_atomic
 from snakerl.training.collectors import make_collector
 from snakerl.training.curves import write_curves
@@ -181,12 +181,11 @@ class Trainer:
         return [r for r in self.state.history if r["phase"] == name]
 
     def phase(self, name: str, learner: str | None, max_frames: int,
-              stop: Callable[[list[dict]], bool] | None = None, critics: tuple[str, ...] = (),
-              policy=None, on_end: Callable[[], None] | None = None) -> dict:
+              stop: Callable[[list[dict]], bool] | None = None, policy=None,
+              on_end: Callable[[], None] | None = None) -> dict:
         """Run (or finish, after a resume) phase ``name``; returns its record {"frames", "done", "value"}.
 
-        ``learner`` names the player that learns; the learners in ``critics`` train their critics only (their
-        policies stay frozen). ``policy`` is what the collector runs (default: the controller's policy).
+        ``learner`` names the player that learns (None: every player frozen). ``policy`` is what the collector runs (default: the controller's policy).
         ``on_end`` runs when the phase ends in this call, before the checkpoint that records its end: never for
         a phase a resume finds finished, whose networks are long gone from the controller."""
         record = self.state.phases.setdefault(name, {"frames": 0, "done": False, "value": math.nan})
@@ -195,9 +194,7 @@ class Trainer:
         if record["done"]:
             return record
         active = self.learners[learner] if learner else None
-        critic_learners = [self.learners[c] for c in critics]
-        self._freeze_all_but([*(active.params if active else []),
-                              *(p for critic in critic_learners for p in critic.critic_params)])
+        self._freeze_all_but(active.params if active else [])
         fpb = self.budget.frames_per_batch
         bar = tqdm(total=max_frames, initial=record["frames"], desc=f"{self.title}:{name}", unit="step",
                    dynamic_ncols=True, mininterval=2.0)
@@ -211,7 +208,7 @@ class Trainer:
                                        self.controller.policy if policy is None else policy, fpb, iters * fpb,
                                        segment_seed)
             for batch in collector:
-                row = self._iteration(name, batch, active, critic_learners)
+                row = self._iteration(name, batch, active)
                 record["frames"] += batch.numel()
                 bar.update(batch.numel())
                 bar.set_postfix(reward=f"{row['episode_reward']:.2f}", success=f"{row['success_rate']:.2f}",
@@ -229,17 +226,13 @@ class Trainer:
         bar.close()
         return record
 
-    def _iteration(self, phase: str, batch: TensorDictBase, learner: Learner | None,
-                   critic_learners: list[Learner] = ()) -> dict:
+    def _iteration(self, phase: str, batch: TensorDictBase, learner: Learner | None) -> dict:
         cfg = self.env.cfg
         row = batch_metrics(batch, cfg.episode_steps, cfg.control_dt)
         self._check_physics(phase, batch.numel())
         if learner is not None:
             row.update(learner.update(batch))
             self._check_finite(phase, row, learner)
-        for critic in critic_learners:
-            row.update(critic.update(batch, critic_only=True))
-            self._check_finite(phase, row, critic)
         now = time.monotonic()
         self.state.wall_s += now - self._clock
         self._clock = now

@@ -21,7 +21,7 @@ from typing import Iterator
 
 from omegaconf import DictConfig, OmegaConf
 
-from snakerl.config import ConfigError
+from snakerl.config import (AlgoConfig, BudgetConfig, Config, ConfigError, ControllerConfig, EnvConfig)
 from snakerl.training.checkpoint import remove_stale_temps, write_text_atomic
 
 LOCK = "run.lock"
@@ -30,6 +30,13 @@ RUN_INFO = "run.json"
 IGNORED = ("run_dir", "stage", "device", "resume", "tests", "out", "steps", "budget.eval_tests",
            "budget.eval_max_steps")
 IGNORED_SUFFIXES = (".num_threads",)  # MuJoCo threads step independent snakes: the same numbers on any count
+# Settings retired from the core (docs/research_log.md, "Retired from the core"), each with the value today's code
+# behaves as: a run recorded at that value resumes, one recorded at another value does not.
+RETIRED = {"controller.r2_mirror": False, "controller.r2_inputs": "all", "controller.mixing.mode": "linear",
+           "algo.fp.critic_warmup": False, "algo.fp.frozen_player": ["sampling", "sampling"],
+           "algo.fp.stop_rule": "interval", "algo.ppo.option_entropy_steps": "all", "env.reward.w_fail": 0.0,
+           "env.jam.reading": "gait_mean"}
+_ABSENT = object()
 
 
 def settings(raw: DictConfig, envs: dict) -> dict:
@@ -50,11 +57,36 @@ def flatten(tree: dict, prefix: str = "") -> dict:
     return out
 
 
+def schema_key(key: str) -> str:
+    """``env.<scenario>.x`` -> ``env.x``: the key of the schema field a recorded setting belongs to."""
+    parts = key.split(".")
+    if parts[0] == "env" and len(parts) > 2 and parts[1] not in {f.name for f in dataclasses.fields(EnvConfig)}:
+        return ".".join(["env", *parts[2:]])
+    return key
+
+
+def schema_defaults() -> dict:
+    """Every setting's default, flat (env keys as ``env.x``)."""
+    root = Config(env=EnvConfig(), controller=ControllerConfig(), algo=AlgoConfig(), budget=BudgetConfig())
+    return flatten(dataclasses.asdict(root))
+
+
+def _tolerated(key: str, old, new, defaults: dict) -> bool:
+    """A retired setting recorded at the value today's code keeps, or a new one left at its default."""
+    generic = schema_key(key)
+    if new is _ABSENT and generic in RETIRED:
+        return old == RETIRED[generic]
+    return old is _ABSENT and generic in defaults and new == defaults[generic]
+
+
 def differences(recorded: dict, current: dict) -> dict[str, list]:
-    """Dotted key -> [recorded, current] for every result-changing key whose value differs."""
+    """Dotted key -> [recorded, current] for every result-changing key whose value differs (a retired setting at
+    the value today's code keeps, and a setting added since at its default, do not count)."""
     old, new = flatten(recorded), flatten(current)
+    defaults = schema_defaults()
     keys = sorted(k for k in old.keys() | new.keys()
-                  if k not in IGNORED and not k.endswith(IGNORED_SUFFIXES) and old.get(k) != new.get(k))
+                  if k not in IGNORED and not k.endswith(IGNORED_SUFFIXES) and old.get(k) != new.get(k)
+                  and not _tolerated(k, old.get(k, _ABSENT), new.get(k, _ABSENT), defaults))
     return {k: [old.get(k), new.get(k)] for k in keys}
 
 

@@ -34,7 +34,7 @@ ARROW_LENGTH = 0.1  # m, drawn length of a saturated contact force
 CIRCLE_POINTS = 65
 SERIES = (("cpg_output", "cpg/psi"), ("tonic_input", "cpg/tonic"), ("kf", "cpg/kf"), ("curvature", "snake/curvature"),
           ("reward", "reward/total"), ("r_goal", "reward/goal"), ("r_att", "reward/att"), ("r_rep", "reward/rep"),
-          ("r_fail", "reward/fail"), ("event", "flags/event"), ("jammed", "flags/jammed"),
+          ("event", "flags/event"), ("jammed", "flags/jammed"),
           ("goal_reached", "flags/goal_reached"),
           ("failure", "flags/failure"))
 

@@ -21,7 +21,7 @@ from torch import nn
 from torchrl.envs.utils import ExplorationType, exploration_type
 
 from snakerl.env.snake_env import observation_scale
-from snakerl.policies.networks import scaled_mlp
+from snakerl.controllers.networks import scaled_mlp
 
 
 TERMINATION_BIAS = -2.0

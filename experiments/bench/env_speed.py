@@ -32,25 +32,20 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 
 import numpy as np
 import torch
-from hydra import compose, initialize_config_dir
 
-import snakerl.config  # noqa: F401  registers the schemas
+import snakerl
 from snakerl import make_env
 from snakerl.machine import fingerprint
 from snakerl.robot.batch import BatchPhysics
-from snakerl.config import Config, to_object
+from snakerl.config import Config
 
-CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "configs")
 TARGETS = {"ratio_env_to_raw": 0.9, "realtime_per_core": 200.0, "thread_scaling_2": 1.8, "train_to_env_ratio": 0.7,
            "eval_to_env_ratio": 0.9}
 
@@ -60,9 +55,7 @@ def env_config(threads: int, scenario: str = "train"):
 
 
 def full_config(threads: int, scenario: str = "train", *overrides: str):
-    with initialize_config_dir(version_base="1.3", config_dir=CONFIG_DIR):
-        return compose(config_name="config", overrides=[f"env={scenario}", f"env.num_threads={threads}",
-                                                        "budget=paper", *overrides])
+    return snakerl.compose([f"env={scenario}", f"env.num_threads={threads}", "budget=paper", *overrides])
 
 
 def time_env(env, steps: int, cpu: list | None = None) -> tuple[float, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
@@ -132,11 +125,11 @@ def time_training(threads: int, batches: int, repeats: int) -> dict:
     from torchrl.collectors import Collector
     from torchrl.envs.utils import ExplorationType
 
-    from snakerl.policies import build_controller
+    from snakerl.controllers import build_controller
     from snakerl.training.learners import make_learner
     from snakerl.training.loop import batch_metrics
 
-    cfg: Config = to_object(full_config(threads, "free", "controller=ppoc_cpg"), Config)
+    cfg: Config = full_config(threads, "free", "controller=ppoc_cpg")
     budget, env_cfg = cfg.budget, cfg.env
     torch.manual_seed(0)
     controller = build_controller(cfg.controller, env_cfg)
@@ -183,9 +176,9 @@ def time_evaluation(threads: int, tests: int, max_steps: int, repeats: int) -> d
     from dataclasses import replace
 
     from snakerl.evaluation.runner import run_tests
-    from snakerl.policies import build_controller
+    from snakerl.controllers import build_controller
 
-    cfg: Config = to_object(full_config(threads, "test"), Config)
+    cfg: Config = full_config(threads, "test")
     torch.manual_seed(0)
     policy = build_controller(cfg.controller, cfg.env).policy
     env = make_env(replace(cfg.env, episode_steps=max_steps + 1), num_envs=tests, seed=0)

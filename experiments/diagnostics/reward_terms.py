@@ -12,18 +12,15 @@ magnitude below the attractive field, R2's reward carries no contact signal beyo
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from snakerl import make_env  # noqa: E402
-from snakerl.cli import entry, pair_run_and_out, scenario_envs, write_report  # noqa: E402
-from snakerl.evaluation.runner import controller_policy  # noqa: E402
+from snakerl import make_env
+from snakerl.cli import entry, pair_run_and_out, scenario_envs, write_report
+from snakerl.evaluation.runner import controller_policy
 
 TERMS = ("r_att", "r_rep", "r_goal", "reward")
 
@@ -40,7 +37,7 @@ def summarise_terms(steps: dict[str, np.ndarray], contact: np.ndarray) -> dict:
 @entry
 def main(cfg, raw):
     run, out = pair_run_and_out(cfg, "reward-terms table")
-    env_cfg = scenario_envs()["train"]
+    env_cfg = scenario_envs(cfg)["train"]
     policy = controller_policy("obstacle_aware_ppoc_cpg", cfg, env_cfg, run)
     env = make_env(env_cfg, num_envs=cfg.tests or 32, seed=cfg.seed)
     steps = {k: [] for k in TERMS}

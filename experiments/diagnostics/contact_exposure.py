@@ -12,18 +12,14 @@ and ``contact_exposure.md`` to ``out``.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from snakerl.cli import entry, output_dir, scenario_envs, write_report  # noqa: E402
-from snakerl.config import ConfigError  # noqa: E402
-from snakerl.evaluation.runner import (CONTROLLERS, PAPER_ROWS, case_env, controller_policy, run_dirs,  # noqa: E402
-                                       run_tests)
-from snakerl.training.stages import FINAL_FILES  # noqa: E402
+from snakerl.cli import entry, output_dir, scenario_envs, write_report
+from snakerl.config import ConfigError
+from snakerl.evaluation.runner import PAPER_ROWS, ROWS, case_env, controller_policy, run_dirs, run_tests
 
 
 def exposure(trace: list[dict], dt: float) -> dict:
@@ -47,15 +43,14 @@ def main(cfg, raw):
         raise ConfigError("out=None is invalid: allowed a directory for the contact-exposure table")
     out = output_dir("out", cfg.out)
     run_dir = Path(cfg.run_dir or "")
-    env_cfg = scenario_envs()["test"]
+    env_cfg = scenario_envs(cfg)["test"]
     tests = cfg.tests or 50
     result = {"tests": tests, "seed": cfg.seed, "runs": {}}
     for run in run_dirs(run_dir):
         name = str(run.relative_to(run_dir)) if run != run_dir else "."
         result["runs"][name] = {}
         for row in PAPER_ROWS:
-            case = CONTROLLERS[row]
-            if not (run / case.stage / FINAL_FILES[case.networks[0]]).exists():
+            if not ROWS[row].trained(run):
                 continue
             env = case_env(row, env_cfg)
             record = run_tests(env, controller_policy(row, cfg, env, run), tests, cfg.budget.eval_max_steps,

@@ -21,20 +21,18 @@ bootstrap interval and the paired differences V^i - V^{i-1} and fictitious play 
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from snakerl import make_env  # noqa: E402
-from snakerl.cli import entry, output_dir, scenario_envs, write_report  # noqa: E402
-from snakerl.evaluation.metrics import BOOTSTRAP  # noqa: E402
-from snakerl.evaluation.plots import snapshot_dirs  # noqa: E402
-from snakerl.evaluation.runner import controller_policy, run_dirs  # noqa: E402
+from snakerl import make_env
+from snakerl.cli import entry, output_dir, scenario_envs, write_report
+from snakerl.evaluation.metrics import BOOTSTRAP
+from snakerl.evaluation.plots import snapshot_dirs
+from snakerl.evaluation.runner import controller_policy, run_dirs
 
 MODES = {"deterministic": ExplorationType.DETERMINISTIC, "sampling": ExplorationType.RANDOM}
 SINGLE_PLAYERS = {"single_player": "single_player_ppoc_cpg", "single_player_damped": "single_player_damped"}
@@ -95,7 +93,7 @@ def _cell(d: dict) -> str:
 def main(cfg, raw):
     run_dir = Path(cfg.run_dir or "")
     runs = [r for r in run_dirs(run_dir) if snapshot_dirs(r)]
-    env_cfg = scenario_envs()["train"]
+    env_cfg = scenario_envs(cfg)["train"]
     tests = cfg.tests or 32
     result = {"tests": tests, "seed": cfg.seed, "gamma": cfg.algo.ppo.gamma,
               "runs": {str(r.relative_to(run_dir)) if r != run_dir else ".": measure_run(cfg, env_cfg, r, tests)

@@ -14,15 +14,12 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import mujoco  # noqa: E402
-import torch  # noqa: E402
+import mujoco
+import torch
 
-from bench import env_config  # noqa: E402
-from snakerl import make_env  # noqa: E402
+from snakerl import make_env
 
 
 def main(argv: list[str]) -> None:
@@ -30,7 +27,7 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--num-envs", type=int, default=8)
     parser.add_argument("--steps", type=int, default=100, help="env control steps timed (after 30 of warm-up)")
     args = parser.parse_args(argv)
-    env = make_env(env_config(1), num_envs=args.num_envs, seed=0)
+    env = make_env("train", overrides=["env.num_threads=1"], num_envs=args.num_envs, seed=0)
     action = torch.tensor([[0.5] * env.n + [0.5]] * env.num_envs)
     td = env.reset()
 

@@ -17,15 +17,13 @@ body (|f| > 0, which fires whatever the detection distance D) and the ones the d
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from snakerl.cli import entry, output_dir, scenario_envs, write_report  # noqa: E402
-from snakerl.evaluation.runner import controller_policy, run_dirs, run_tests  # noqa: E402
+from snakerl.cli import entry, output_dir, scenario_envs, write_report
+from snakerl.evaluation.runner import controller_policy, run_dirs, run_tests
 
 CONTROLLER = "obstacle_aware_ppoc_cpg"
 KAPPA_UNIT = 10.0
@@ -85,7 +83,7 @@ def fit_run(samples: dict[str, np.ndarray]) -> dict:
 @entry
 def main(cfg, raw):
     run_dir = Path(cfg.run_dir or "")
-    env_cfg = scenario_envs()["test"]
+    env_cfg = scenario_envs(cfg)["test"]
     tests = cfg.tests or 50
     result = {"tests": tests, "seed": cfg.seed, "runs": {}}
     for run in run_dirs(run_dir):

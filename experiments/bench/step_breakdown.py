@@ -18,15 +18,12 @@ import json
 import sys
 import time
 from collections import defaultdict
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
+import numpy as np
+import torch
 
-from bench import env_config  # noqa: E402
-from snakerl import make_env  # noqa: E402
+from snakerl import make_env
 
 TIMED = {"physics": ("physics", "step"), "window": (None, "_window_torques"), "observe": (None, "_observe"),
          "to_tensordict": (None, "_to_tensordict"), "_step": (None, "_step")}
@@ -34,7 +31,7 @@ TIMED = {"physics": ("physics", "step"), "window": (None, "_window_torques"), "o
 
 def breakdown(num_envs: int, steps: int) -> dict:
     """Milliseconds per control step of each stage, averaged over ``steps`` steps after 20 of warm-up."""
-    env = make_env(env_config(1), num_envs=num_envs, seed=0)
+    env = make_env("train", overrides=["env.num_threads=1"], num_envs=num_envs, seed=0)
     seconds = defaultdict(float)
     for label, (owner, name) in TIMED.items():
         obj = getattr(env, owner) if owner else env
@@ -69,7 +66,7 @@ def breakdown(num_envs: int, steps: int) -> dict:
 
 def coupling_mismatches(draws: int) -> int:
     """Random states [N, 4, n] whose ``y @ coupling`` (torch) differs in any bit from the two-product numpy form."""
-    env = make_env(env_config(1), num_envs=1, seed=0)
+    env = make_env("train", overrides=["env.num_threads=1"], num_envs=1, seed=0)
     coupling = env.cpg.coupling.to(torch.float64)
     head, tail = np.diag(coupling.numpy(), 1), np.diag(coupling.numpy(), -1)
     rng = np.random.default_rng(0)

@@ -7,7 +7,7 @@ from torch import nn
 from torchrl.modules import NormalParamExtractor, ProbabilisticActor, TanhNormal, ValueOperator
 
 from snakerl.env.snake_env import observation_scale
-from snakerl.policies.networks import scaled_mlp
+from snakerl.controllers.networks import scaled_mlp
 
 
 def make_vanilla(n_links: int, hidden: int, layers: int) -> tuple[ProbabilisticActor, ValueOperator]:

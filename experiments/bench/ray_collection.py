@@ -20,29 +20,25 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 
-import torch  # noqa: E402
-from hydra import compose, initialize_config_dir  # noqa: E402
+import torch
 
-from snakerl import make_env  # noqa: E402
-from snakerl.config import to_object  # noqa: E402
-from snakerl.policies import build_controller  # noqa: E402
-from snakerl.training.collectors import make_collector, shutdown_ray_pool  # noqa: E402
-from snakerl.training.learners import make_learner  # noqa: E402
+import snakerl
+from snakerl import make_env
+from snakerl.controllers import build_controller
+from snakerl.training.collectors import make_collector, shutdown_ray_pool
+from snakerl.training.learners import make_learner
 
-CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "configs")
 CASES = {"local": ["collector=local"], "local_1_thread": ["collector=local", "env.num_threads=1"],
          "ray_1_worker": ["collector=ray", "collector.workers=1"],
          "ray_2_workers": ["collector=ray", "collector.workers=2"]}
 
 
 def case(name: str, overrides: list[str], args) -> dict:
-    with initialize_config_dir(version_base="1.3", config_dir=CONFIG_DIR):
-        cfg = to_object(compose("config", overrides=[
-            "env=free", "controller=ppoc_cpg", f"budget.num_envs={args.num_envs}",
-            f"budget.frames_per_batch={args.frames_per_batch}", f"collector.num_cpus={os.cpu_count()}", *overrides]))
+    cfg = snakerl.compose(["env=free", "controller=ppoc_cpg", f"budget.num_envs={args.num_envs}",
+                           f"budget.frames_per_batch={args.frames_per_batch}", f"collector.num_cpus={os.cpu_count()}",
+                           *overrides])
     torch.manual_seed(0)
     controller = build_controller(cfg.controller, cfg.env)
     learner = make_learner(controller, "C1", cfg.algo.ppo)

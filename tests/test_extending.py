@@ -1,0 +1,131 @@
+"""The README's "Extending snakerl" examples, each run as a user would: (a) a controller defined outside the package
+and named only in a YAML trains and gets a row of evaluate's table; (b) a new scenario YAML reaches fictitious play
+and evaluation; the layouts a scenario can name."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PLUGINS = ROOT / "tests" / "plugins"
+SMOKE = ["budget=smoke", "env.num_threads=1"]
+
+
+def run(script: str, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    done = subprocess.run([sys.executable, f"experiments/{script}", *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=600, env=os.environ | (env or {}))
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done
+
+
+def test_a_controller_outside_the_package_trains_and_gets_a_row(tmp_path):
+    plugin = [f"hydra.searchpath=[file://{PLUGINS / 'conf'}]", "controller=mlp_gaussian"]
+    env = {"PYTHONPATH": str(PLUGINS)}
+    run("train.py", "stage=train", f"run_dir={tmp_path / 'run'}", f"hydra.run.dir={tmp_path / 'h1'}", *SMOKE, *plugin,
+        env=env)
+    stage = tmp_path / "run" / "train_mlp_gaussian"
+    assert (stage / "mlp_gaussian.pt").is_file() and (stage / "curves.csv").is_file()
+    run("evaluate.py", f"run_dir={tmp_path / 'run'}", "tests=2", f"out={tmp_path / 'eval'}",
+        f"hydra.run.dir={tmp_path / 'h2'}", *SMOKE, *plugin, env=env)
+    metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text())
+    assert list(metrics["controllers"]) == ["mlp_gaussian"] and metrics["controllers"]["mlp_gaussian"]["tests"] == 2
+    assert "| mlp_gaussian (ours) |" in (tmp_path / "eval" / "table.md").read_text()
+
+
+def test_an_unknown_controller_is_refused_naming_the_registered_ones(tmp_path):
+    done = subprocess.run([sys.executable, "experiments/train.py", "stage=train", "controller.name=nowhere",
+                           f"run_dir={tmp_path / 'run'}", f"hydra.run.dir={tmp_path / 'h'}", *SMOKE], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        "error: controller='nowhere' is invalid: allowed contact_aware|ppoc_cpg|vanilla_ppo"]
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_new_scenario_reaches_fictitious_play_and_evaluation(tmp_path):
+    """configs/env/random_posts.yaml plays the training and the test role: run.json records it for both, and the
+    evaluation's table names its field."""
+    roles = ["scenarios.train=random_posts", "scenarios.test=random_posts"]
+    for stage in ("pretrain", "fictitious_play"):
+        run("train.py", f"stage={stage}", f"run_dir={tmp_path / 'run'}", f"hydra.run.dir={tmp_path / stage}",
+            *SMOKE, *roles)
+    recorded = json.loads((tmp_path / "run" / "run.json").read_text())["config"]
+    assert recorded["scenarios"]["train"] == "random_posts"
+    assert recorded["env"]["train"]["obstacles"]["layout"] == "random_posts"
+    assert recorded["env"]["test"]["scenario"] == "random_posts"
+    run("evaluate.py", f"run_dir={tmp_path / 'run'}", "tests=2", f"out={tmp_path / 'eval'}",
+        f"hydra.run.dir={tmp_path / 'h'}", *SMOKE, *roles)
+    metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text())
+    assert metrics["scenario"].startswith("random_posts scenario: random_posts12 field")
+    assert "obstacle_aware_ppoc_cpg" in metrics["controllers"]
+
+
+def test_train_py_refuses_env_for_a_role(tmp_path):
+    done = subprocess.run([sys.executable, "experiments/train.py", "env=random_posts", f"run_dir={tmp_path / 'run'}",
+                           f"hydra.run.dir={tmp_path / 'h'}", *SMOKE], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 2 and "scenarios.train=NAME" in done.stderr
+    assert not (tmp_path / "run").exists()
+
+
+# ------------------------------------------------------------------------------------------------- layouts
+def layout_field(env_config, *overrides: str, tasks: int = 64) -> np.ndarray:
+    from snakerl.env.task import obstacle_field
+
+    cfg = env_config("train", *overrides, "env.obstacles.noise_std=0")
+    start = np.zeros((tasks, 2))
+    goal = np.tile([1.5, 0.0], (tasks, 1))  # along +x: the task frame is the world frame
+    return obstacle_field(cfg, start, goal, np.random.default_rng(0)) - [0.75, 0.0]
+
+
+def surface_gaps(points: np.ndarray, radius: float) -> np.ndarray:
+    d = np.linalg.norm(points[:, :, None] - points[:, None], axis=-1) - 2 * radius
+    return d[:, ~np.eye(points.shape[1], dtype=bool)]
+
+
+def test_grid_has_its_own_row_and_column_spacing(env_config):
+    field = layout_field(env_config, "env.obstacles.rows=2", "env.obstacles.cols=3", "env.obstacles.spacing=0.1",
+                         "env.obstacles.row_spacing=0.3")
+    along, across = np.unique(field[0, :, 0].round(9)), np.unique(field[0, :, 1].round(9))
+    np.testing.assert_allclose(np.diff(along), [0.3 + 0.04])
+    np.testing.assert_allclose(np.diff(across), [0.1 + 0.04] * 2)
+
+
+def test_random_posts_keep_their_minimum_gap_inside_the_extent(env_config):
+    field = layout_field(env_config, "env.obstacles.layout=random_posts", "env.obstacles.count=10",
+                         "env.obstacles.min_gap=0.1", "env.obstacles.extent=[0.8,0.6]")
+    assert field.shape == (64, 10, 2)
+    assert surface_gaps(field, 0.02).min() >= 0.1 - 1e-9
+    assert np.abs(field[..., 0]).max() <= 0.4 and np.abs(field[..., 1]).max() <= 0.3
+    assert len({tuple(f.round(6).ravel()) for f in field}) == 64  # every task draws its own field
+
+
+def test_random_posts_that_cannot_fit_are_refused(env_config):
+    from snakerl.config import ConfigError
+
+    with pytest.raises(ConfigError, match="env.obstacles.count=50 is invalid"):
+        layout_field(env_config, "env.obstacles.layout=random_posts", "env.obstacles.count=50",
+                     "env.obstacles.extent=[0.2,0.2]", tasks=1)
+
+
+def test_corridor_is_two_walls_around_a_free_width(env_config):
+    field = layout_field(env_config, "env.obstacles.layout=corridor", "env.obstacles.rows=5",
+                         "env.obstacles.width=0.3", tasks=1)[0]
+    assert field.shape == (10, 2)
+    np.testing.assert_allclose(np.sort(np.unique(field[:, 1].round(9))), [-0.17, 0.17])  # width / 2 + radius
+    assert np.allclose(np.diff(np.sort(field[:5, 0])), 0.08 + 0.04)
+
+
+def test_an_unknown_layout_names_the_registered_ones(env_config):
+    from snakerl import make_env
+    from snakerl.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"env.obstacles.layout='maze' is invalid: allowed grid\|random_posts\|corridor"):
+        make_env(env_config("train", "env.obstacles.layout=maze"))
