@@ -15,10 +15,9 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from snakerl.config import ConfigError, to_object
 from snakerl.evaluation.metrics import paired_difference, pool_tests, r2_response
-from snakerl.evaluation.runner import CONTROLLERS, PAPER_ROWS, check_trained_settings, evaluate_run
+from snakerl.evaluation.runner import PAPER_ROWS, ROWS, check_trained_settings, evaluate_run
 from snakerl.machine import fingerprint
 from snakerl.controllers import build_controller, hold_r2_neutral
-from snakerl.training.stages import FINAL_FILES
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED0 = ROOT / "results" / "paper" / "seed0"
@@ -126,8 +125,7 @@ def test_metrics_json_is_identical_whatever_the_thread_count(tmp_path):
             cfg = to_object(compose(config_name="config", overrides=[
                 "env=test", f"env.num_threads={threads}", "tests=3", "budget.eval_max_steps=40", f"out={out}"]))
         metrics = evaluate_run(cfg, cfg.env, SEED0)
-        trained = {name for name, case in CONTROLLERS.items()
-                   if (SEED0 / case.stage / FINAL_FILES[case.networks[0]]).exists()}
+        trained = {name for name, case in ROWS.items() if case.trained(SEED0)}
         assert set(PAPER_ROWS) <= trained  # a stage still training (checkpoint only) is skipped, not an error
         assert set(metrics["controllers"]) == trained
         assert metrics["machine"] == fingerprint() and metrics["machine"]["packages"]["mujoco"].startswith("4.0")

@@ -136,7 +136,7 @@ def test_stalled_timeouts_are_the_ones_that_went_nowhere():
 
 def test_phase_values_pairs_each_phase_with_the_one_before(smoke_pipeline, tmp_path):
     out = tmp_path / "values"
-    done = _run(sys.executable, "experiments/phase_values.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
+    done = _run(sys.executable, "experiments/diagnostics/phase_values.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
                 "tests=2", "env.episode_steps=20", f"hydra.run.dir={tmp_path / 'hydra'}", timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     block = json.loads((out / "phase_values.json").read_text())["runs"]["."]
@@ -264,7 +264,7 @@ def test_compare_runs_spread_lists_every_training_seed_with_mean_and_standard_er
 def test_contact_exposure_counts_running_steps_only(smoke_pipeline, tmp_path):
     """Shares count only the still-running steps (a head contact is f's first two components); the head speed
     comes from consecutive positions; on the smoke run every paper row of the run gets a line."""
-    from experiments.contact_exposure import exposure
+    from experiments.diagnostics.contact_exposure import exposure
 
     def step(active, force, x):
         return {"active": np.array(active), "contact_force": np.array(force, dtype=float),
@@ -277,7 +277,7 @@ def test_contact_exposure_counts_running_steps_only(smoke_pipeline, tmp_path):
     assert np.isclose(d["head_speed"], 1.5)  # 0.1 and 0.2 m in two running steps of 0.1 s
 
     out = tmp_path / "exposure"
-    done = _run(sys.executable, "experiments/contact_exposure.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
+    done = _run(sys.executable, "experiments/diagnostics/contact_exposure.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
                 "tests=2", "budget.eval_max_steps=20", f"hydra.run.dir={tmp_path / 'hydra'}", timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     rows = json.loads((out / "contact_exposure.json").read_text())["runs"]["."]
@@ -288,7 +288,7 @@ def test_contact_exposure_counts_running_steps_only(smoke_pipeline, tmp_path):
 def test_reward_terms_splits_each_term_by_contact(smoke_pipeline, tmp_path):
     """The summary averages each term over all steps and over the contact steps alone; on the smoke run the
     script's terms add up to the reward with the configured weights (all 1)."""
-    from experiments.reward_terms import summarise_terms
+    from experiments.diagnostics.reward_terms import summarise_terms
 
     steps = {"r_att": np.array([1.0, 3.0, -1.0]), "r_rep": np.array([0.0, -2.0, 0.0]),
              "r_goal": np.zeros(3), "reward": np.array([1.0, 1.0, -1.0])}
@@ -298,7 +298,7 @@ def test_reward_terms_splits_each_term_by_contact(smoke_pipeline, tmp_path):
     assert summary["contact"]["r_att"]["mean_abs"] == 2.0
 
     out = tmp_path / "terms"
-    done = _run(sys.executable, "experiments/reward_terms.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
+    done = _run(sys.executable, "experiments/diagnostics/reward_terms.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
                 "tests=2", "budget.eval_max_steps=20", f"hydra.run.dir={tmp_path / 'hydra'}", timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     result = json.loads((out / "reward_terms.json").read_text())
@@ -309,7 +309,7 @@ def test_reward_terms_splits_each_term_by_contact(smoke_pipeline, tmp_path):
 
 
 def test_r2_features_reads_the_learned_reflex_gain(env_config):
-    from experiments.r2_features import reflex_gain
+    from experiments.diagnostics.r2_features import reflex_gain
     from snakerl.config import ControllerConfig
     from snakerl.controllers import build_controller
 
@@ -321,7 +321,7 @@ def test_r2_features_reads_the_learned_reflex_gain(env_config):
 def test_r2_features_finds_the_signal_u2_follows(smoke_pipeline, tmp_path):
     """On synthetic samples the fit gives the whole variance to the group u2 was made from; on the smoke run
     the script writes a row per link of every run it finds."""
-    from experiments.r2_features import fit_run
+    from experiments.diagnostics.r2_features import fit_run
 
     rng = np.random.default_rng(0)
     samples = {"bearing": np.sin(rng.uniform(-3, 3, (400, 1))), "contact": np.tanh(rng.normal(size=(400, 10))),
@@ -333,7 +333,7 @@ def test_r2_features_finds_the_signal_u2_follows(smoke_pipeline, tmp_path):
     assert np.isclose(links["link2"]["mean"], 0.05 + 0.2 * samples["contact"][:, 0].mean())
 
     out = tmp_path / "features"
-    done = _run(sys.executable, "experiments/r2_features.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
+    done = _run(sys.executable, "experiments/diagnostics/r2_features.py", f"run_dir={smoke_pipeline}", f"out={out}", *SMOKE,
                 "tests=2", "budget.eval_max_steps=30", f"hydra.run.dir={tmp_path / 'hydra'}", timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     block = json.loads((out / "r2_features.json").read_text())["runs"]["."]

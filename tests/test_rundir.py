@@ -14,8 +14,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from conftest import CONFIG_DIR
-from snakerl.config import SCENARIOS, ConfigError, to_object
-from snakerl.training.rundir import LOCK, RUN_INFO, check_settings, claim, lock, settings
+from snakerl.config import ROLES, ConfigError, to_object
+from snakerl.training.rundir import LOCK, RUN_INFO, check_settings, claim, differences, lock, recorded_settings, settings
 
 HOLD = """
 import sys, time
@@ -34,7 +34,7 @@ def run_settings(*overrides: str) -> dict:
         raw = compose(config_name="config", overrides=list(overrides))
         env_overrides = [o for o in overrides if o.startswith("env.")]
         envs = {name: to_object(compose(config_name="config", overrides=[f"env={name}", *env_overrides])).env
-                for name in SCENARIOS}
+                for name in ROLES}
     return settings(raw, envs)
 
 
@@ -112,3 +112,32 @@ def test_a_forced_larger_budget_extends_a_finished_phase(tmp_path, env_config):
     assert again.phase("pretrain", "C1", FRAMES)["frames"] == FRAMES and again.state.iteration == 1
     longer, _ = pretrain_trainer(tmp_path, env_config("free"))
     assert longer.phase("pretrain", "C1", 2 * FRAMES)["frames"] == 2 * FRAMES and longer.state.iteration == 2
+
+
+def test_a_resume_tolerates_retired_knobs_at_their_kept_value_and_new_settings_at_their_default(tmp_path):
+    """A run directory recorded before the lean core (its run.json has the retired knobs, and lacks the settings
+    added since) resumes, as long as each retired knob holds the value today's code behaves as."""
+    current = run_settings("stage=pretrain", "budget=paper")
+    old = json.loads(json.dumps(current))
+    old["controller"] |= {"r2_mirror": False, "r2_inputs": "all"}
+    old["controller"]["mixing"]["mode"] = "linear"
+    old["algo"]["fp"] |= {"stop_rule": "interval", "critic_warmup": False, "frozen_player": ["sampling", "sampling"]}
+    for env in old["env"].values():
+        env["reward"]["w_fail"] = 0.0
+        env["jam"]["reading"] = "gait_mean"
+    del old["scenarios"], old["budget"]["train_frames"], old["controller"]["_target_"]
+    (tmp_path / RUN_INFO).write_text(json.dumps({"config": old, "resumes": []}))
+    check_settings(tmp_path, current, force=False)
+
+    old["controller"]["mixing"]["mode"] = "residual"  # a run trained with a retired value does not resume
+    old["budget"]["train_frames"] = 7  # nor one whose new setting differs from today's
+    (tmp_path / RUN_INFO).write_text(json.dumps({"config": old, "resumes": []}))
+    with pytest.raises(ConfigError, match=r"budget\.train_frames \(7 -> 1500000\), controller\.mixing\.mode"):
+        check_settings(tmp_path, current, force=False)
+
+
+def test_the_committed_table_i_runs_resume_under_todays_settings():
+    """results/paper/seed0 was trained before the lean core: its record (the first start with its forced resumes'
+    changes) matches today's defaults."""
+    recorded = recorded_settings(Path(CONFIG_DIR).parent / "results" / "paper" / "seed0")
+    assert differences(recorded, run_settings("seed=0", "budget=paper")) == {}

@@ -87,7 +87,7 @@ def test_mujoco_timers_splits_the_physics_step():
     import subprocess
     import sys
 
-    done = subprocess.run([sys.executable, "experiments/mujoco_timers.py", "--num-envs", "2", "--steps", "3"],
+    done = subprocess.run([sys.executable, "experiments/bench/mujoco_timers.py", "--num-envs", "2", "--steps", "3"],
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     result = json.loads(done.stdout.strip().splitlines()[-1])
@@ -102,7 +102,7 @@ def test_step_breakdown_times_every_stage():
     import subprocess
     import sys
 
-    done = subprocess.run([sys.executable, "experiments/step_breakdown.py", "--num-envs", "2", "--steps", "3",
+    done = subprocess.run([sys.executable, "experiments/bench/step_breakdown.py", "--num-envs", "2", "--steps", "3",
                            "--draws", "20"], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     result = json.loads(done.stdout.strip().splitlines()[-1])
