@@ -4,7 +4,7 @@ Trajectories are chaotic, so one differing last bit grows into another trajector
 last bits depend on the CPU: MKL's small products (the CPG's 4x4 coupling product gave other bits on one
 machine's CPU than on another's, ``experiments/step_breakdown.py``) and the kernels torch picks at run time
 (AVX2, AVX-512). The same command reproduces a ``metrics.json`` byte for byte on machines with the same
-fingerprint and gives other draws of the same quantities elsewhere (results/README.md, "Reproducing a number on another
+fingerprint and gives other draws of the same quantities elsewhere (docs/research_log.md, "Reproducing a number on another
 machine"). Every ``run.json``, ``metrics.json`` and bench result records it.
 """
 

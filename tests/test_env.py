@@ -140,7 +140,7 @@ def test_tonic_bias_turns(gaits):
 
 def test_a_head_link_bias_alone_turns_the_same_way(gaits):
     """The head link's tonic input alone steers like all four (u > 0.5: right, -y): the convention R2's reflexes
-    are read in (results/README.md, An R2 that starts from a reflex)."""
+    are read in (docs/research_log.md, An R2 that starts from a reflex)."""
     left, right, drift = gaits["head_left"][-1, 1], gaits["head_right"][-1, 1], gaits["balanced"][-1, 1]
     print(f"lateral displacement, head link only: u_e 0.4 {left:.2f} m, 0.5 {drift:.2f} m, 0.6 {right:.2f} m")
     assert left - drift > 0.3 and drift - right > 0.3

@@ -88,7 +88,7 @@ def test_resume_with_other_settings_names_the_keys(tmp_path):
 
 
 def test_claim_cleans_temps_of_killed_writes_and_refuses_an_unreadable_record(tmp_path):
-    stale = tmp_path / "pretrain" / ".checkpoint.pt.x1y2.tmp"
+    stale = tmp_path / "pretrain" / ".checkpoint.pt.x1y2z3w4.tmp"
     stale.parent.mkdir()
     stale.write_bytes(b"half a checkpoint")
     with claim(tmp_path, run_settings("stage=pretrain")):

@@ -112,7 +112,7 @@ def test_atomic_text_write_keeps_the_old_file_and_stale_temps_are_removed(tmp_pa
     monkeypatch.undo()
     assert path.read_text() == "old\n" and sorted(p.name for p in tmp_path.iterdir()) == ["run.json"]
     # a SIGKILL skips that cleanup: the temporary file of a killed write is removed by the next run
-    stale = tmp_path / "pretrain" / ".checkpoint.pt.abc123.tmp"
+    stale = tmp_path / "pretrain" / ".checkpoint.pt.abc12345.tmp"
     stale.parent.mkdir()
     stale.write_bytes(b"half")
     keep = tmp_path / "pretrain" / "c1.pt"

@@ -17,7 +17,7 @@ ppo:
   option_entropy_coef: 0.01
 fp:
   max_rounds: 2               # N macro-iterations: one R-phase long enough for R2 to learn its contact reaction,
-                              # then one C-phase in which C1 learns to lean on it (results/README.md, Making R2 learn)
+                              # then one C-phase in which C1 learns to lean on it (docs/research_log.md, Making R2 learn)
   epsilon: 10.0               # stop when |V^i(s0) - V^{i-1}(s0)| <= epsilon (the paper's value), read as: the
                               # 95% interval of V^i - V^{i-1} (V: mean of a phase's last 3 batches, its standard
                               # error from them) lies inside +-epsilon; the bare |V^i - V^{i-1}| <= epsilon, which
@@ -26,7 +26,7 @@ fp:
   phase_patience: 3           # ... for this many consecutive iterations
   phase_budget_frames: [450000, 450000]   # or when it has used this many env steps (R2, C1); R2's 150k left
                               # its output at u2 = 0.5 +- 0.01 whatever the contact; a C-phase of 450k instead
-                              # of 150k won on the probe tasks (results/README.md, Making R2 learn)
+                              # of 150k won on the probe tasks (docs/research_log.md, Making R2 learn)
   first_player: R2
   eval_frames: 40000          # frozen evaluation of (pi1^0, pi2^0) that gives V^0
 curriculum_success: 0.8       # rolling success rate that moves to the next (smaller) accepting radius

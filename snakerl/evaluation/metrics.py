@@ -1,6 +1,6 @@
 """Table I metrics from per-test records, their readings, paired differences and R2's reaction to contact.
 
-The paper's columns are open to readings; the defaults (``DEFAULT_READINGS``, README "Metric readings") are:
+The paper's columns are open to readings; the defaults (``DEFAULT_READINGS``, docs/evaluation.md "Metric readings") are:
 
 - jam ratio = time jammed / task time, jammed as snakerl.env.task reads it;
 - average linear velocity = the head's path length / task time (``head_path``): the head is what the task
@@ -158,7 +158,7 @@ def write_table(metrics: dict, path: Path, paper: bool) -> None:
             lines.append(f"| {name} (paper) | " + " | ".join(f"{PAPER_TABLE_I[name][k]}" for k in METRICS) + " | |")
     d = metrics["default_readings"]
     lines += ["", f"Readings: velocity `{d['velocity']}`, time per goal `{d['time_per_goal']}` "
-              "(README, Metric readings). Failures: starvation / missed / timeout at the step limit (in brackets "
+              "(docs/evaluation.md, Metric readings). Failures: starvation / missed / timeout at the step limit (in brackets "
               "the stalled timeouts: head moved less than v0 x 30 s net in its last 30 s), over all tests."]
     if metrics["paired"]:
         lines += ["", "Paired differences on the same tasks (95% paired bootstrap intervals):", "",

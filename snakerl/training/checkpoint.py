@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import re
 import tempfile
 from pathlib import Path
 from typing import Any, Callable
@@ -21,6 +22,8 @@ from torch import nn
 from snakerl.config import ConfigError
 
 TEMP_SUFFIX = ".tmp"
+# what tempfile.mkstemp names our temporary files: ".<target name>.<8 random characters>.tmp"
+TEMP_NAME = re.compile(r"\..+\.[a-z0-9_]{8}" + re.escape(TEMP_SUFFIX))
 
 
 class CheckpointError(ConfigError):
@@ -36,7 +39,8 @@ def _write_atomic(path: Path, write: Callable[[Any], None], mode: str) -> None:
             write(f)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; the file gets what open() would have given it
+        os.replace(tmp, path)  # replaces a planted link itself, never writes through it
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
@@ -51,10 +55,21 @@ def write_text_atomic(text: str, path: Path) -> None:
     _write_atomic(path, lambda f: f.write(text), "w")
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def remove_stale_temps(directory: Path) -> list[Path]:
-    """Delete the temporary files that writes killed mid-way (SIGKILL skips their cleanup) left under
-    ``directory``; only a process holding the directory's run lock may call this."""
-    stale = [p for p in Path(directory).rglob(f".*{TEMP_SUFFIX}") if p.is_file()]
+    """Delete the temporary files that writes killed mid-way (SIGKILL skips their cleanup) left in ``directory``
+    and its stage directories (one level down, links not followed): only files named as :func:`_write_atomic`
+    names them, so another program's files are never touched. Only a process holding the directory's run lock
+    may call this."""
+    directory = Path(directory)
+    places = [directory, *(p for p in directory.iterdir() if p.is_dir() and not p.is_symlink())]
+    stale = [p for place in places for p in place.iterdir()
+             if TEMP_NAME.fullmatch(p.name) and p.is_file() and not p.is_symlink()]
     for p in stale:
         p.unlink()
     return stale

@@ -119,7 +119,12 @@ def recorded_settings(run_dir: Path) -> dict | None:
 def lock(run_dir: Path) -> Iterator[None]:
     """Exclusive use of ``run_dir`` for this process; ConfigError naming the holder's pid if another has it."""
     path = Path(run_dir) / LOCK
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+    except OSError as err:  # ELOOP: a planted link, which would make the pid overwrite whatever it points to
+        raise ConfigError(f"run_dir={str(run_dir)!r} is invalid: {path} cannot be opened as the run's lock file "
+                          f"({err.strerror}); allowed a run directory whose run.lock is a plain file or absent") \
+            from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
