@@ -14,8 +14,9 @@ resample draws task indices once for both), and how many tasks changed outcome; 
 
     .venv40/bin/python experiments/bench/engine_pairs.py run --out /tmp/eval40.npz --check results/paper/metrics.json
     .venv41/bin/python experiments/bench/engine_pairs.py run --out /tmp/eval41.npz
-    python experiments/bench/engine_pairs.py compare /tmp/eval40.npz /tmp/eval41.npz \
-        --stem results/bench/engine/mujoco_4.1_minus_4.0.1
+    python experiments/bench/engine_pairs.py slim /tmp/eval40.npz results/bench/engine/records_4.0.1.npz  # (and 4.1)
+    python experiments/bench/engine_pairs.py compare results/bench/engine/records_4.0.1.npz \
+        results/bench/engine/records_4.1.0.npz --stem results/bench/engine/mujoco_4.1_minus_4.0.1
 """
 
 from __future__ import annotations
@@ -219,6 +220,13 @@ def compare(args) -> None:
     print("\n".join(lines))
 
 
+def slim(args) -> None:
+    """An .npz of ``run`` less the other jam readings and R2's samples: what ``compare`` reads, small enough to
+    commit."""
+    data = np.load(args.full)
+    np.savez_compressed(args.out, **{k: data[k] for k in data.files if "/readings/" not in k and not k.endswith("/r2")})
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="mode", required=True)
@@ -238,6 +246,10 @@ def main() -> None:
     c.add_argument("b")
     c.add_argument("--stem", required=True, help="output path without suffix (.md and .json are written)")
     c.set_defaults(func=compare)
+    s = sub.add_parser("slim", help="copy an .npz of run without the other readings and R2's samples")
+    s.add_argument("full")
+    s.add_argument("out")
+    s.set_defaults(func=slim)
     args = parser.parse_args()
     if args.mode == "run" and Path(args.out).resolve().is_relative_to(Path(args.run_dir).resolve()):
         raise SystemExit(f"--out {args.out} is inside --run-dir: refused")
