@@ -157,6 +157,13 @@ def main() -> None:
                              "`mujoco>=4.0.1,<4.1`; what would settle whether the shift is real: the same paired "
                              "comparison on other tasks (e.g. evaluation seed 1, 300 tasks per seed), chosen before "
                              "looking." if excluded else "")), ""]
+    lines += ["Tests under `.venv41` (informative only, nothing changed): `python -m pytest tests/test_env.py "
+              "tests/test_robot.py tests/test_cpg.py -q -x -p no:cacheprovider` passes; `tests/test_evaluation.py` "
+              "fails in one test only, `test_metrics_json_is_identical_whatever_the_thread_count`, on its guard "
+              "`metrics[\"machine\"][\"packages\"][\"mujoco\"].startswith(\"4.0\")` (its 1-vs-2-thread byte "
+              "comparison is not reached). No test compares the committed Table I numbers with a re-evaluation; "
+              "a move would have to re-evaluate results/paper under the new version or state the paired "
+              "tolerance.", ""]
     (d / "README.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
