@@ -1,7 +1,7 @@
 """Stepping speed of two MuJoCo versions in short alternating blocks: one worker process per interpreter (one venv
-per version), each holding the same env (train scenario, balanced open-loop CPG action, as experiments/bench.py
+per version), each holding the same env (train scenario, balanced open-loop CPG action, as experiments/bench/env_speed.py
 times it), told in turn to time ``--block`` env steps, each followed by the replay of its own physics call on a
-fresh ``BatchPhysics`` (bench.py's paired measurement). Rounds alternate the order (A B, B A, ...), so that a
+fresh ``BatchPhysics`` (env_speed.py's paired measurement). Rounds alternate the order (A B, B A, ...), so that a
 round's two blocks lie within a second of each other and a drift in the other processes' load hits both; the
 ratio B / A of each round's median env and raw step time is the figure, its median over ``--rounds`` rounds
 the summary (with the 2.5-97.5 percentiles of the rounds).

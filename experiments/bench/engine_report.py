@@ -42,7 +42,7 @@ def main() -> None:
              "## Speed: interleaved pairs", "",
              "Commands (A then B in each pair, driven by `experiments/bench/engine_speed.py`):", ""]
     lines += [f"    {c}" for c in bench["commands"]]
-    lines += ["", f"{bench['what']}. Paired figures: bench.py's median over {{env step, replay of its own physics "
+    lines += ["", f"{bench['what']}. Paired figures: env_speed.py's median over {{env step, replay of its own physics "
               "call} pairs, which a burst of load hits on both sides; best-of-block: the best of the blocks of "
               "steps. On this shared machine the paired figures and the median over pairs are the ones to read; "
               "a best-of-block figure is whichever block the other processes happened to leave alone.", "",
@@ -59,7 +59,7 @@ def main() -> None:
                  f"{med['block_ratio_env_steps']} / {med['block_ratio_raw_steps']} | |")
     lines += ["", f"Range over pairs: env {lo['ratio_env_steps']}-{hi['ratio_env_steps']}, raw physics "
               f"{lo['ratio_raw_steps']}-{hi['ratio_raw_steps']}. Raw files: `bench_<pair>_<version>.json`. Each "
-              "bench.py run lasts over a minute, so a pair's two runs met different loads (the load column): "
+              "env_speed.py run lasts over a minute, so a pair's two runs met different loads (the load column): "
               "these three ratios say little either way.", ""]
     alt = json.loads((d / "alternate.json").read_text())
     s = alt["summary"]
@@ -148,7 +148,7 @@ def main() -> None:
     move = faster and not excluded
     lines += ["", f"- Speed: alternating rounds, median {vb}/{va} {s['ratio_env_steps']['median']} (env steps) and "
               f"{s['ratio_raw_steps']['median']} (raw physics), {s['ratio_env_steps']['share_above_1']} of rounds "
-              f"above 1 (bench.py pairs, median {med['ratio_env_steps']} / {med['ratio_raw_steps']}, too far apart "
+              f"above 1 (env_speed.py pairs, median {med['ratio_env_steps']} / {med['ratio_raw_steps']}, too far apart "
               f"in time to tell on this load): {vb} " + ("looks faster." if faster else "is not faster."),
               "", "**" + (f"Move to {vb}** (`mujoco>=4.1,<4.2`): faster, and every row agrees with {va} within its "
                           "paired interval." if move else

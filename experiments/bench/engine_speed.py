@@ -1,9 +1,9 @@
-"""Stepping speed under two MuJoCo versions: experiments/bench.py's env-vs-raw-physics measurement run by two
+"""Stepping speed under two MuJoCo versions: experiments/bench/env_speed.py's env-vs-raw-physics measurement run by two
 interpreters (one venv per version) in interleaved pairs, A then B, ``--pairs`` times (issue 27).
 
-Each run is ``bench.py --num-envs N --threads 1 --skip train eval`` (the train scenario); its last stdout line,
+Each run is ``env_speed.py --num-envs N --threads 1 --skip train eval`` (the train scenario); its last stdout line,
 the JSON summary, is saved as ``OUT/bench_<pair>_<mujoco version>.json``. Per pair the ratio B / A of the
-paired (median-over-steps) env steps/s and raw physics steps/s, and of bench.py's best-of-blocks figures, go
+paired (median-over-steps) env steps/s and raw physics steps/s, and of env_speed.py's best-of-blocks figures, go
 to ``OUT/bench_pairs.json`` with the machine. The machine is shared: the per-pair ratios and their median are
 the figures to read; the best-of-block figures are kept beside them.
 
@@ -48,7 +48,7 @@ def main() -> None:
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    bench_args = ["experiments/bench.py", "--num-envs", str(args.num_envs), "--threads", str(args.threads),
+    bench_args = ["experiments/bench/env_speed.py", "--num-envs", str(args.num_envs), "--threads", str(args.threads),
                   "--steps", str(args.steps), "--repeats", str(args.repeats), "--skip", "train", "eval"]
     versions = {p: version(p) for p in (args.python_a, args.python_b)}
     n = str(args.num_envs)
