@@ -57,7 +57,7 @@ def record_trained(cfg, steps: int) -> Path:
     tests = cfg.tests or 1
     out = output_file("out", cfg.out) if cfg.out else run / f"{name}.rrd"
     policy = controller_policy(name, cfg, env_cfg, run)
-    env = snakerl.make_env(replace(env_cfg, episode_steps=steps + 1), num_envs=tests, seed=cfg.seed)
+    env = snakerl.make_env(replace(env_cfg, episode_steps=steps + 1), num_envs=tests, seed=cfg.seed, policy=policy)
     extra = dict(spec.record_keys or {})
     views = sorted({path.split("/")[0] for path in extra})
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC), \

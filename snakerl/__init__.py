@@ -3,7 +3,8 @@
 The Python API a notebook uses (the entry points in experiments/ are built on the same pieces):
 
 - :func:`compose`: the validated config for a list of Hydra overrides, as ``experiments/train.py`` sees it;
-- :func:`make_env`: a batched ``SnakeEnv`` from a scenario name (``"free"``, ``"train"``, ``"test"``) or a config;
+- :func:`make_env`: a batched ``SnakeEnv`` from a scenario name (``"free"``, ``"train"``, ``"test"``) or a config,
+  with the primers of the policy that will run in it (C1's option memory);
 - :func:`load_controller`: a trained stage's deterministic policy, ready to act in that env.
 """
 
@@ -32,9 +33,14 @@ def compose(overrides: Sequence[str] = ()):
         return to_object(hydra_compose(config_name="config", overrides=list(overrides)))
 
 
-def make_env(env_cfg="train", num_envs: int = 1, seed: int = 0, overrides: Sequence[str] = ()):
+def make_env(env_cfg="train", num_envs: int = 1, seed: int = 0, overrides: Sequence[str] = (), policy=None):
     """A SnakeEnv (TorchRL EnvBase, batch_size [num_envs]) for a scenario name (with ``env.*`` ``overrides``),
-    an env config node or an ``EnvConfig``. The config is checked first; a bad value raises ``ConfigError``."""
+    an env config node or an ``EnvConfig``. The config is checked first; a bad value raises ``ConfigError``.
+
+    ``policy``: the module that will act in it. Where it keeps state between steps (C1's option memory, any
+    module with ``make_tensordict_primer()``), the env is ``TransformedEnv(env, primer)`` with the primers
+    ``torchrl.modules.utils.get_primers_from_module`` finds; the SnakeEnv itself is its ``base_env`` (attributes
+    such as ``env.hold`` or ``env.task`` reach it through the wrapper)."""
     from snakerl import mujoco_log
     from snakerl.config import ConfigError, EnvConfig, to_object
     from snakerl.env.snake_env import SnakeEnv
@@ -49,7 +55,14 @@ def make_env(env_cfg="train", num_envs: int = 1, seed: int = 0, overrides: Seque
         raise TypeError(f"env_cfg must be a scenario name, an EnvConfig or a config node, got {type(cfg).__name__}")
     if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
         raise ConfigError(f"num_envs={num_envs!r} is invalid: allowed an integer >= 1")
-    return SnakeEnv(cfg, num_envs=num_envs, seed=seed)
+    env = SnakeEnv(cfg, num_envs=num_envs, seed=seed)
+    if policy is None:
+        return env
+    from torchrl.envs import TransformedEnv
+    from torchrl.modules.utils import get_primers_from_module
+
+    primer = get_primers_from_module(policy, warn=False)
+    return env if primer is None else TransformedEnv(env, primer)
 
 
 def load_controller(stage_dir, env_cfg=None):

@@ -8,9 +8,9 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from snakerl.config import ConfigError, ControllerConfig
-from snakerl.env.snake_env import c1_feedback_size, observation_size
 from snakerl.controllers import TonicMixer, build_controller
-from snakerl.controllers.c1 import OptionCriticC1
+from snakerl.controllers.c1 import C1_MEMORY_KEYS, OptionCriticC1
+from snakerl.controllers.r2 import head_contact_index, zeta_entries, zeta_size
 from snakerl.controllers.vanilla import make_vanilla
 
 torch.set_num_threads(1)
@@ -26,10 +26,11 @@ def make_c1(seed: int = 0) -> OptionCriticC1:
 
 
 def observation(prev_option, seed: int = 1) -> torch.Tensor:
-    """A batch of zeta with the previous option (zeta index 4 + 2n) set to ``prev_option``."""
+    """A batch of flat zeta with the previous option (zeta index 4 + 2n, ``c1_prev_option``) set to
+    ``prev_option``; :func:`entries` names its parts."""
     g = torch.Generator().manual_seed(seed)
     prev = torch.as_tensor(prev_option, dtype=torch.float32)
-    obs = torch.randn(prev.shape[0], observation_size(N), generator=g)
+    obs = torch.randn(prev.shape[0], zeta_size(N), generator=g)
     obs[:, 4 + 2 * N] = prev
     return obs
 
@@ -47,8 +48,13 @@ def set_heads(c1: OptionCriticC1, term_logit: float | None = None, option_logits
             last.bias[kn + c1.k:] = torch.tensor(option_logits)
 
 
+def entries(obs, **extra) -> TensorDict:
+    """The named observations (and C1's memory) of a flat zeta batch, as the env and the primer give them."""
+    return TensorDict({**zeta_entries(obs, N), **extra}, batch_size=[obs.shape[0]])
+
+
 def run_c1(c1, obs):
-    return c1(TensorDict({"observation": obs}, batch_size=[obs.shape[0]]))
+    return c1(entries(obs))
 
 
 # ---------------------------------------------------------------------------------------------------- C1
@@ -57,24 +63,25 @@ def test_c1_writes_documented_keys_and_shapes():
     obs = observation([-1, 0, 1, 2, 0, -1, 1])
     td = run_c1(c1, obs)
     shapes = {"c1_action": (B, N), "c1_log_prob": (B, 1), "option": (B, 1), "option_switched": (B, 1),
-              "option_log_prob": (B, 1), "beta": (B, 1), "kf": (B, 1), "c1_feedback": (B, c1_feedback_size(N))}
+              "option_log_prob": (B, 1), "beta": (B, 1), "kf": (B, 1), ("next", "c1_prev_action"): (B, N),
+              ("next", "c1_prev_option"): (B, 1), ("next", "c1_prev_beta"): (B, 1)}
     assert set(c1.out_keys) == set(shapes)
     for key, shape in shapes.items():
-        assert key in td.keys(), key
+        assert key in td.keys(True), key
         assert td.get(key).shape == shape, (key, td.get(key).shape)
     assert td["option"].dtype == torch.int64
     assert td["option_switched"].dtype == torch.bool
     assert ((td["option"] >= 0) & (td["option"] < len(KF))).all()
     assert ((td["beta"] >= 0) & (td["beta"] <= 1)).all()
-    for key in ("c1_action", "c1_log_prob", "option_log_prob", "beta", "kf", "c1_feedback"):
+    for key in ("c1_action", "c1_log_prob", "option_log_prob", "beta", "kf", *(("next", k) for k in C1_MEMORY_KEYS)):
         assert torch.isfinite(td[key]).all(), key
-    # the echo the env copies into the next observation: (a1, option, beta)
-    fb = td["c1_feedback"]
-    assert torch.equal(fb[:, :N], td["c1_action"])
-    assert torch.equal(fb[:, N], td["option"].squeeze(-1).float())
-    assert torch.equal(fb[:, N + 1], td["beta"].squeeze(-1))
+    # the memory C1 reads on the next step: (a1, option as float32, beta)
+    assert td["next", "c1_prev_option"].dtype == torch.float32
+    assert torch.equal(td["next", "c1_prev_action"], td["c1_action"])
+    assert torch.equal(td["next", "c1_prev_option"], td["option"].float())
+    assert torch.equal(td["next", "c1_prev_beta"], td["beta"])
     # the option log-prob is log pi_Omega(option | s)
-    _, _, option_logits, _ = c1.heads(obs)
+    _, _, option_logits, _ = c1.heads(entries(obs))
     expected = option_logits.log_softmax(-1).gather(-1, td["option"])
     torch.testing.assert_close(td["option_log_prob"], expected)
 
@@ -86,7 +93,7 @@ def test_option_persists_when_beta_says_stay():
     obs = observation(prev)
     for _ in range(5):
         td = run_c1(c1, obs)
-        assert torch.equal(td["option"].squeeze(-1), prev)  # read back from observation index 4 + 2n
+        assert torch.equal(td["option"].squeeze(-1), prev)  # read back from c1_prev_option
         assert not td["option_switched"].any()
         assert (td["beta"] < 1e-20).all()
         assert torch.equal(td["kf"].squeeze(-1), torch.tensor(KF)[prev])
@@ -122,7 +129,7 @@ def test_min_termination_floors_switching_only_while_sampling():
     c1.min_termination = 0.2
     set_heads(c1, term_logit=-60.0, option_logits=[30.0, -30.0, 0.0])  # beta ~ 1e-26; pi_Omega picks 0
     prev = torch.full((4000,), 2)
-    obs = torch.zeros(4000, observation_size(N))
+    obs = torch.zeros(4000, zeta_size(N))
     obs[:, 4 + 2 * N] = 2.0
     torch.manual_seed(0)
     td = run_c1(c1, obs)
@@ -144,7 +151,7 @@ def test_deterministic_action_is_the_mean_and_repeatable():
         td2 = run_c1(c1, obs.clone())
     for key in c1.out_keys:
         assert torch.equal(td1[key], td2[key]), key
-    means, term_logits, option_logits, prev = c1.heads(obs)
+    means, term_logits, option_logits, prev = c1.heads(entries(obs))
     option = td1["option"].squeeze(-1)
     expected_mean = means[torch.arange(B), option]
     torch.testing.assert_close(td1["c1_action"], expected_mean, rtol=0, atol=0)
@@ -171,7 +178,7 @@ def test_log_probs_match_normal_on_chosen_option():
     obs = observation([-1, 0, 1, 2, 0, -1, 1])
     torch.manual_seed(3)
     td = run_c1(c1, obs)
-    means, _, _, _ = c1.heads(obs)
+    means, _, _, _ = c1.heads(entries(obs))
     option = td["option"].squeeze(-1)
     mean = means[torch.arange(B), option]
     std = c1.log_std.exp()[option]
@@ -185,7 +192,7 @@ def test_kf_is_the_chosen_options_kf():
     c1 = make_c1()
     obs = observation([-1, 0, 1, 2, 0, -1, 1] * 3, seed=5)
     torch.manual_seed(4)
-    td = c1(TensorDict({"observation": obs}, batch_size=[obs.shape[0]]))
+    td = c1(entries(obs))
     option = td["option"].squeeze(-1)
     assert torch.equal(td["kf"].squeeze(-1), torch.tensor(KF)[option])
     assert len(set(option.tolist())) > 1  # the check covers more than one option
@@ -233,7 +240,7 @@ def test_contact_aware_policy_keeps_players_apart(env_config):
     ctl = build_controller(ControllerConfig(name="contact_aware", hidden=8, layers=2), env_cfg)
     assert set(ctl.networks) == {"c1", "r2_actor", "r2_critic"}
     event = torch.tensor([True, False, True, False, True, False, False])
-    td = TensorDict({"observation": observation([-1, 0, 1, 2, 0, -1, 1]), "event": event[:, None]}, batch_size=[B])
+    td = entries(observation([-1, 0, 1, 2, 0, -1, 1]), event=event[:, None])
     torch.manual_seed(0)
     out = ctl.policy(td)
     for key in ("c1_action", "c1_log_prob", "r2_action", "r2_log_prob", "option", "kf", "action"):
@@ -242,7 +249,7 @@ def test_contact_aware_policy_keeps_players_apart(env_config):
     assert not torch.equal(out["c1_action"], out["r2_action"])
     assert not torch.equal(out["c1_log_prob"].reshape(B), out["r2_log_prob"].reshape(B))
     # each log-prob belongs to its own player's action
-    means, _, _, _ = ctl["c1"].heads(out["observation"])
+    means, _, _, _ = ctl["c1"].heads(out)
     option = out["option"].squeeze(-1)
     c1_lp = torch.distributions.Normal(means[torch.arange(B), option], ctl["c1"].log_std.exp()[option]) \
         .log_prob(out["c1_action"]).sum(-1)
@@ -260,7 +267,7 @@ def test_contact_aware_policy_keeps_players_apart(env_config):
 def test_ppoc_cpg_policy_has_no_r2(env_config):
     ctl = build_controller(ControllerConfig(name="ppoc_cpg", hidden=8, layers=2), env_config("free"))
     assert set(ctl.networks) == {"c1"}
-    out = ctl.policy(TensorDict({"observation": observation([-1] * B)}, batch_size=[B]))
+    out = ctl.policy(entries(observation([-1] * B)))
     assert "r2_action" not in out.keys()
     torch.testing.assert_close(out["action"][:, :N], torch.sigmoid(out["c1_action"]), rtol=0, atol=0)
 
@@ -270,17 +277,17 @@ def test_ppoc_cpg_policy_has_no_r2(env_config):
 def test_vanilla_actor_outputs_bounded_commands_from_state(scale):
     torch.manual_seed(0)
     actor, critic = make_vanilla(N, hidden=8, layers=2)
-    assert "state" in actor.in_keys and "observation" not in actor.in_keys
+    assert actor.in_keys == critic.in_keys == ["goal", "curvature"]  # s: no contact, no C1 memory
     state = torch.randn(64, 4 + N) * scale  # large inputs saturate the tanh: still inside [-1, 1]
-    td = actor(TensorDict({"state": state}, batch_size=[64]))
+    td = actor(TensorDict({"goal": state[:, :4], "curvature": state[:, 4:]}, batch_size=[64]))
     assert td["action"].shape == (64, N)
     assert ((td["action"] >= -1) & (td["action"] <= 1)).all()
     assert td["action_log_prob"].reshape(-1).shape == (64,)
     if scale == 1.0:
         assert torch.isfinite(td["action_log_prob"]).all()
     assert critic(td)["state_value"].shape == (64, 1)
-    with pytest.raises(RuntimeError):  # it reads `state` (4 + n entries), not the full observation
-        actor(TensorDict({"state": torch.randn(3, observation_size(N))}, batch_size=[3]))
+    with pytest.raises(RuntimeError):  # it reads s (4 + n entries), not more
+        actor(TensorDict({"goal": torch.randn(3, 4), "curvature": torch.randn(3, zeta_size(N) - 4)}, batch_size=[3]))
 
 
 def test_an_r2_that_starts_from_a_reflex_adds_a_learnable_gain_on_the_head_contact(env_config, tmp_path):
@@ -295,11 +302,13 @@ def test_an_r2_that_starts_from_a_reflex_adds_a_learnable_gain_on_the_head_conta
     actor = reflex["r2_actor"]
     gains = [p for name, p in actor.named_parameters() if name.endswith("gain")]
     assert len(gains) == 1 and gains[0].item() == -1.5
-    obs = torch.randn(B, observation_size(N), generator=torch.Generator().manual_seed(5))
-    obs[:, 14] = torch.linspace(-0.8, 0.8, B)  # zeta_15: tanh(f1)
+    obs = torch.randn(B, zeta_size(N), generator=torch.Generator().manual_seed(5))
+    assert head_contact_index(N) == 14
+    obs[:, 14] = torch.linspace(-0.8, 0.8, B)  # zeta_15: tanh(f1), the first entry of `contact`
+    assert torch.equal(entries(obs)["contact"][:, 0], obs[:, 14])
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        with_reflex = actor(TensorDict({"observation": obs}, [B]))
-        without = plain["r2_actor"](TensorDict({"observation": obs}, [B]))
+        with_reflex = actor(entries(obs))
+        without = plain["r2_actor"](entries(obs))
     shift = with_reflex["r2_loc"] - without["r2_loc"]
     assert torch.allclose(shift[:, 0], 1.5 * obs[:, 14], atol=1e-6)  # -k tanh(f1) with k = -1.5
     assert torch.equal(shift[:, 1:], torch.zeros_like(shift[:, 1:]))
@@ -308,3 +317,115 @@ def test_an_r2_that_starts_from_a_reflex_adds_a_learnable_gain_on_the_head_conta
         load_into(actor, plain["r2_actor"].state_dict(), tmp_path / "r2.pt")
     with pytest.raises(ConfigError, match="controller.r2_reflex_gain"):
         ControllerConfig(r2_reflex_gain=float("nan"))
+
+
+# ---------------------------------------------------------------------------------------------------- memory
+def test_is_init_gives_c1_the_reset_memory_whatever_it_reads():
+    """Where ``is_init`` is set C1 acts as on a reset (a1 = 0, option -1, beta = 0: a fresh option), whatever
+    memory the td holds; elsewhere it reads its memory."""
+    c1 = make_c1()
+    set_heads(c1, term_logit=-60.0)  # beta says stay: only a fresh start switches
+    obs = observation([0, 1, 2, 0, 1, 2, 0])
+    is_init = torch.tensor([True, False, True, False, False, True, False])[:, None]
+    reset = obs.clone()
+    reset[is_init.squeeze(-1), 4 + N: 4 + 2 * N + 2] = torch.tensor([0.0] * N + [-1.0, 0.0])
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        flagged = c1(entries(obs, is_init=is_init))
+        by_hand = c1(entries(reset, is_init=torch.zeros_like(is_init)))
+    for key in c1.out_keys:
+        assert torch.equal(flagged[key], by_hand[key]), key
+    assert torch.equal(flagged["option_switched"], is_init)
+
+
+def test_make_tensordict_primer_gives_the_reset_memory(env_config):
+    from snakerl import make_env
+    from torchrl.envs import TensorDictPrimer, TransformedEnv
+
+    ctl = build_controller(ControllerConfig(name="contact_aware", hidden=8, layers=2), env_config("train"))
+    primer = ctl["c1"].make_tensordict_primer()
+    assert isinstance(primer, TensorDictPrimer) and set(primer.primers.keys()) == set(C1_MEMORY_KEYS)
+    env = make_env(env_config("train"), num_envs=3, seed=0, policy=ctl.policy)
+    assert isinstance(env, TransformedEnv)
+    td = env.reset()
+    assert torch.equal(td["c1_prev_action"], torch.zeros(3, N))
+    assert torch.equal(td["c1_prev_option"], torch.full((3, 1), -1.0))
+    assert torch.equal(td["c1_prev_beta"], torch.zeros(3, 1))
+    assert td["is_init"].all()
+    # vanilla PPO keeps no memory: its env is the plain SnakeEnv
+    vanilla = build_controller(ControllerConfig(name="vanilla_ppo", hidden=8, layers=2), env_config("free"))
+    assert type(make_env(env_config("free"), num_envs=2, policy=vanilla.policy)).__name__ == "SnakeEnv"
+
+
+def test_an_extra_sensor_changes_no_input_or_action_of_c1_or_r2(env_config):
+    """A new observation entry (here ``extra_sensor``, in a SnakeEnv subclass) is one more key: C1's and R2's
+    inputs are the same named entries and their actions are bit for bit those on the env without it."""
+    import numpy as np
+    from snakerl import make_env
+    from snakerl.env.snake_env import SnakeEnv
+    from torchrl.data import Unbounded
+    from torchrl.envs import TransformedEnv
+    from torchrl.modules.utils import get_primers_from_module
+
+    class WithSensor(SnakeEnv):
+        def _make_specs(self):
+            super()._make_specs()
+            self.observation_spec["extra_sensor"] = Unbounded(shape=(*self.batch_size, 3), dtype=torch.float32)
+
+        def _observe(self, *args):
+            out = super()._observe(*args)
+            out["extra_sensor"] = np.cos(self.position[:, :1] * np.arange(1, 4))
+            return out
+
+    torch.manual_seed(0)
+    ctl = build_controller(ControllerConfig(name="contact_aware", hidden=8, layers=2), env_config("train"))
+    assert "extra_sensor" not in ctl.policy.in_keys
+    plain = make_env(env_config("train"), num_envs=3, seed=0, policy=ctl.policy)
+    extra = TransformedEnv(WithSensor(env_config("train"), num_envs=3, seed=0),
+                           get_primers_from_module(ctl.policy))
+    inputs = [k for k in ctl.policy.in_keys if k not in ("event",)]
+    td_a, td_b = plain.reset(), extra.reset()
+    assert "extra_sensor" in td_b.keys() and "extra_sensor" not in td_a.keys()
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        for _ in range(12):
+            td_a = ctl.policy(td_a)
+            td_b = ctl.policy(td_b)
+            for key in inputs + ["c1_action", "r2_action", "r2_loc", "option", "action"]:
+                assert torch.equal(td_a[key], td_b[key]), key
+            td_a, td_b = plain.step_mdp(plain.step(td_a)), extra.step_mdp(extra.step(td_b))
+
+
+def test_committed_networks_act_as_before():
+    """The networks in results/paper/seed0 ({fictitious_play, pretrain}/c1.pt, r2.pt and vanilla/vanilla.pt)
+    load unchanged and, on the seeded rollout of tests/fixtures/make_reference_actions.py, read the same zeta
+    and take bit for bit the actions (deterministic and sampled) recorded in tests/fixtures/reference_actions.pt
+    from the code before the observations had names (commit 58b59aa, flat ``observation``). The rollout runs in
+    a subprocess on PyTorch's and NumPy's AVX2 kernels, the ones the fixture was made with (see that script)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    script = (
+        "import sys, torch\n"
+        "sys.path.insert(0, 'tests/fixtures')\n"
+        "import make_reference_actions as m\n"
+        "torch.set_num_threads(1)\n"
+        "ref = torch.load(m.FIXTURE)\n"
+        "for name, old in ref.items():\n"
+        "    stage, mode = name.split('/')\n"
+        "    new = m.rollout(stage, mode == 'det')\n"
+        "    if 'c1_action' not in old:  # vanilla's env keeps no C1 memory: compare the env's entries of zeta\n"
+        "        n = 4\n"
+        "        assert (old['zeta'][..., 4 + n:4 + 2 * n + 2] == torch.tensor([0.0] * n + [-1.0, 0.0])).all()\n"
+        "        old = dict(old, zeta=torch.cat((old['zeta'][..., :4 + n], old['zeta'][..., 4 + 2 * n + 2:]), -1))\n"
+        "    assert set(new) == set(old), (name, set(new) ^ set(old))\n"
+        "    for key in old:\n"
+        "        assert new[key].dtype == old[key].dtype and torch.equal(new[key], old[key]), (name, key)\n"
+        "    print(name, 'identical')\n")
+    env = dict(os.environ, PYTHONPATH=str(root), ATEN_CPU_CAPABILITY="avx2",
+               NPY_DISABLE_CPU_FEATURES="AVX512F AVX512CD AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR")
+    done = subprocess.run([sys.executable, "-c", script], cwd=root, env=env, capture_output=True, text=True,
+                          timeout=900)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert done.stdout.count("identical") == 6, done.stdout

@@ -39,7 +39,7 @@ SINGLE_PLAYERS = {"single_player": "single_player_ppoc_cpg", "single_player_damp
 
 
 def returns(env_cfg, policy, tests: int, seed: int, mode: str, gamma: float) -> dict[str, np.ndarray]:
-    env = make_env(env_cfg, num_envs=tests, seed=seed)
+    env = make_env(env_cfg, num_envs=tests, seed=seed, policy=policy)
     torch.manual_seed(seed)
     discount, v_s0, total = 1.0, np.zeros(tests), np.zeros(tests)
     td = env.reset()

@@ -36,7 +36,7 @@ def triggered_samples(trace: list[dict], contact_scale: float) -> dict[str, np.n
     def take(key: str) -> np.ndarray:
         return np.concatenate([step[key][m] for step, m in zip(trace, rows)])
 
-    bearing = take("obstacle")[:, 1:2]
+    bearing = take("nearest_obstacle")[:, 1:2]
     return {"u2": take("tonic_r2") - 0.5,
             "bearing": np.sin(bearing),
             "contact": np.tanh(take("contact_force") / contact_scale),

@@ -39,7 +39,7 @@ def main(cfg, raw):
     run, out = pair_run_and_out(cfg, "reward-terms table")
     env_cfg = scenario_envs(cfg)["train"]
     policy = controller_policy("obstacle_aware_ppoc_cpg", cfg, env_cfg, run)
-    env = make_env(env_cfg, num_envs=cfg.tests or 32, seed=cfg.seed)
+    env = make_env(env_cfg, num_envs=cfg.tests or 32, seed=cfg.seed, policy=policy)
     steps = {k: [] for k in TERMS}
     contact = []
     td = env.reset()

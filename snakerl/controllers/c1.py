@@ -1,13 +1,26 @@
 """C1: the option-critic controller of PPOC-CPG (Klissarov et al. 2017 over the Matsuoka CPG).
 
-Written by hand because torchrl has no option-critic module. C1 sees zeta_1:14 (for n links: the 4 goal
-values, n curvatures and its own previous outputs). Each of its K options is bound to one K_f; an
-intra-option Gaussian head per option gives the n raw tonic actions a1 (u1 = sigmoid(a1) in the mixer), a
-termination head beta(s, o) per option decides whether the previous option ends, and a policy over options
-pi_Omega(o | s) picks the next one. The current option persists across steps without a recurrent state of
-its own: the env echoes C1's outputs (``c1_feedback`` = a1, option, beta) into the next observation as
-zeta_9:14, the paper's "previous option and terminating probability", so C1 reads its previous option from
-the observation (-1 at a reset: choose afresh).
+Written by hand because torchrl has no option-critic module. C1 reads, in this order (zeta_1:14 for 4 links):
+
+======================  =====  ==================================================================================
+key                     width  value
+======================  =====  ==================================================================================
+``goal``                4      the env's rho_g, d(rho_g)/dt, theta_g, d(theta_g)/dt
+``curvature``           n      the env's kappa_1..n
+``c1_prev_action``      n      C1's previous raw tonic actions a1 (0 at a reset)
+``c1_prev_option``      1      its previous option index as a float32 feature (-1 at a reset: "none yet")
+``c1_prev_beta``        1      its previous termination probability (0 at a reset)
+======================  =====  ==================================================================================
+
+Each of its K options is bound to one K_f; an intra-option Gaussian head per option gives the n raw tonic
+actions a1 (u1 = sigmoid(a1) in the mixer), a termination head beta(s, o) per option decides whether the
+previous option ends, and a policy over options pi_Omega(o | s) picks the next one. The current option persists
+across steps as policy state, torchrl's way (as ``LSTMModule`` keeps its hidden state): C1 writes its outputs
+under ``("next", "c1_prev_action")`` etc., ``step_mdp`` moves them to the next step's root, and the
+:class:`~torchrl.envs.TensorDictPrimer` of :meth:`OptionCriticC1.make_tensordict_primer` (added to the env by
+``snakerl.make_env(..., policy=...)``) sets the reset values at a reset. Where the env's ``is_init`` is set (a
+reset, or the step after the env reset a diverged snake) C1 uses the reset memory whatever it reads, and the
+primer writes it into the step's ``next`` too, so the value GAE bootstraps from sees it.
 """
 
 from __future__ import annotations
@@ -18,18 +31,59 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import TensorDictPrimer
 from torchrl.envs.utils import ExplorationType, exploration_type
 
-from snakerl.env.snake_env import observation_scale
-from snakerl.controllers.networks import scaled_mlp
+from snakerl.env.snake_env import observation_layout
+from snakerl.controllers.networks import input_scale, scaled_mlp
 
 
 TERMINATION_BIAS = -2.0
 INITIAL_MEAN_SCALE = 0.01
+C1_MEMORY_KEYS = ("c1_prev_action", "c1_prev_option", "c1_prev_beta")
+C1_IN_KEYS = ("goal", "curvature", *C1_MEMORY_KEYS)  # the order C1's networks read them in
+RESET_MEMORY = {"c1_prev_action": 0.0, "c1_prev_option": -1.0, "c1_prev_beta": 0.0}
+
+
+def memory_layout(n_links: int) -> dict[str, list[float]]:
+    """C1's memory entries and their typical magnitudes (the scale its networks divide by)."""
+    return {"c1_prev_action": [2.0] * n_links, "c1_prev_option": [2.0], "c1_prev_beta": [1.0]}
+
+
+def c1_layout(n_links: int) -> dict[str, list[float]]:
+    """Every entry C1 or R2 reads: the env's observations and C1's memory."""
+    return observation_layout(n_links) | memory_layout(n_links)
 
 
 def c1_input_size(n_links: int) -> int:
-    return 2 * n_links + 6
+    return sum(len(c1_layout(n_links)[key]) for key in C1_IN_KEYS)
+
+
+class C1MemoryPrimer(TensorDictPrimer):
+    """The primer of C1's memory: the reset values at a reset (TensorDictPrimer's own behaviour) and, on a step
+    whose ``next`` has ``is_init`` set (the env reset a diverged snake), the reset values in ``next`` over what
+    C1 wrote there."""
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        next_tensordict = super()._step(tensordict, next_tensordict)
+        is_init = next_tensordict.get("is_init", None)
+        if is_init is not None and is_init.any():
+            for key in self.primers.keys(True, True):
+                value = next_tensordict.get(key)
+                reset = torch.full_like(value, float(self.default_value[key]))
+                next_tensordict.set(key, torch.where(is_init, reset, value))
+        return next_tensordict
+
+
+def reset_memory(td: TensorDictBase) -> tuple[torch.Tensor, ...]:
+    """C1's memory as read from ``td``, with the reset values where ``td`` has ``is_init`` set."""
+    memory = tuple(td.get(key) for key in C1_MEMORY_KEYS)
+    is_init = td.get("is_init", None)
+    if is_init is None:
+        return memory
+    return tuple(torch.where(is_init, torch.full_like(value, RESET_MEMORY[key]), value)
+                 for key, value in zip(C1_MEMORY_KEYS, memory))
 
 
 def is_deterministic() -> bool:
@@ -58,11 +112,12 @@ def categorical_sample(logits: torch.Tensor) -> torch.Tensor:
 
 
 class OptionCriticC1(TensorDictModuleBase):
-    """Acts from ``observation``; writes a1, the option, beta, their log-probs, K_f and ``c1_feedback``."""
+    """Acts from ``C1_IN_KEYS`` and ``is_init``; writes a1, the option, beta, their log-probs, K_f and its next
+    memory (``("next", "c1_prev_action")`` etc.)."""
 
-    in_keys = ["observation"]
+    in_keys = [*C1_IN_KEYS, "is_init"]
     out_keys = ["c1_action", "c1_log_prob", "option", "option_switched", "option_log_prob", "beta", "kf",
-                "c1_feedback"]
+                *(("next", key) for key in C1_MEMORY_KEYS)]
 
     def __init__(self, n_links: int, kf_options: list[float], hidden: int, layers: int, init_log_std: float,
                  min_termination: float = 0.0):
@@ -74,9 +129,7 @@ class OptionCriticC1(TensorDictModuleBase):
         # unchanged
         self.min_termination = float(min_termination)
         self.k = len(kf_options)
-        self.obs_size = c1_input_size(n_links)
-        self.prev_option_index = 4 + 2 * n_links  # zeta_13 for 4 links
-        scale = observation_scale(n_links)[: self.obs_size]
+        scale = input_scale(C1_IN_KEYS, c1_layout(n_links))
         self.actor = scaled_mlp(scale, self.k * n_links + 2 * self.k, hidden, layers)
         self.log_std = nn.Parameter(torch.full((self.k, n_links), float(init_log_std)))
         self.critic = scaled_mlp(scale, self.k, hidden, layers)  # Q_Omega(s, o) for every option
@@ -91,22 +144,32 @@ class OptionCriticC1(TensorDictModuleBase):
             # beta ~ 0.12 at the start: options last ~8 steps instead of switching at random
             out.bias[kn: kn + self.k] = TERMINATION_BIAS
 
-    def heads(self, observation: torch.Tensor):
+    def make_tensordict_primer(self) -> TensorDictPrimer:
+        """The env transform that gives C1's memory its reset values (what ``get_primers_from_module`` finds)."""
+        widths = {key: len(value) for key, value in memory_layout(self.n).items()}
+        primers = Composite({key: Unbounded(shape=(widths[key],), dtype=torch.float32) for key in C1_MEMORY_KEYS})
+        return C1MemoryPrimer(primers=primers, default_value=dict(RESET_MEMORY), expand_specs=True)
+
+    def inputs(self, td: TensorDictBase) -> tuple[torch.Tensor, ...]:
+        """C1's inputs in ``C1_IN_KEYS`` order, its memory reset where ``is_init`` is set."""
+        return (td.get("goal"), td.get("curvature"), *reset_memory(td))
+
+    def heads(self, td: TensorDictBase):
         """(means [.., K, n], termination logits [.., K], option logits [.., K], previous option [..])."""
-        x = observation[..., : self.obs_size]
-        out = self.actor(x)
+        inputs = self.inputs(td)
+        out = self.actor(*inputs)
         kn = self.k * self.n
         means = out[..., :kn].unflatten(-1, (self.k, self.n))
-        prev = observation[..., self.prev_option_index].round().long()
+        prev = inputs[C1_IN_KEYS.index("c1_prev_option")][..., 0].round().long()
         return means, out[..., kn: kn + self.k], out[..., kn + self.k:], prev
 
-    def q_values(self, observation: torch.Tensor) -> torch.Tensor:
-        return self.critic(observation[..., : self.obs_size])
+    def q_values(self, td: TensorDictBase) -> torch.Tensor:
+        return self.critic(*self.inputs(td))
 
-    def arrival_value(self, observation: torch.Tensor) -> torch.Tensor:
+    def arrival_value(self, td: TensorDictBase) -> torch.Tensor:
         """U(s, o_prev) = (1 - beta) Q(s, o_prev) + beta V(s), V = E_{pi_Omega} Q: the value GAE bootstraps."""
-        _, term_logits, option_logits, prev = self.heads(observation)
-        q = self.q_values(observation)
+        _, term_logits, option_logits, prev = self.heads(td)
+        q = self.q_values(td)
         v = (option_logits.softmax(-1) * q).sum(-1)
         valid = prev >= 0
         prev = prev.clamp(min=0).unsqueeze(-1)
@@ -115,7 +178,7 @@ class OptionCriticC1(TensorDictModuleBase):
         return torch.where(valid, u, v).unsqueeze(-1)
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
-        means, term_logits, option_logits, prev = self.heads(td.get("observation"))
+        means, term_logits, option_logits, prev = self.heads(td)
         valid = prev >= 0
         prev_c = prev.clamp(min=0).unsqueeze(-1)
         beta = torch.where(valid, term_logits.gather(-1, prev_c).squeeze(-1).sigmoid(), torch.ones_like(prev,
@@ -140,14 +203,20 @@ class OptionCriticC1(TensorDictModuleBase):
         td.set("option_log_prob", option_log_prob.detach())
         td.set("beta", beta.unsqueeze(-1).detach())
         td.set("kf", self.kf_values[option].unsqueeze(-1))
-        td.set("c1_feedback", torch.cat((action, idx.float(), beta.unsqueeze(-1)), -1).detach())
+        td.set(("next", "c1_prev_action"), action.detach())
+        td.set(("next", "c1_prev_option"), idx.float())
+        td.set(("next", "c1_prev_beta"), beta.unsqueeze(-1).detach())
         return td
 
 
 class C1ArrivalValue(TensorDictModuleBase):
-    """The value module GAE calls for C1: writes U(s, o_prev) under ``c1_value``."""
+    """The value module GAE calls for C1: writes U(s, o_prev) under ``c1_value``.
 
-    in_keys = ["observation"]
+    It does not list ``is_init`` among its in_keys: torchrl's GAE ORs the root's ``is_init`` into ``next``'s for
+    a value net that reads it (for recurrent nets), which would reset the memory C1 wrote for the step after
+    every reset. It needs none: the primer has already put the reset memory wherever ``is_init`` is set."""
+
+    in_keys = list(C1_IN_KEYS)
     out_keys = ["c1_value"]
 
     def __init__(self, c1: OptionCriticC1):
@@ -155,5 +224,5 @@ class C1ArrivalValue(TensorDictModuleBase):
         self.c1 = c1
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
-        td.set("c1_value", self.c1.arrival_value(td.get("observation")))
+        td.set("c1_value", self.c1.arrival_value(td))
         return td

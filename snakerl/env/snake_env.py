@@ -5,12 +5,24 @@ One step: the action (tonic inputs u^e for the n links and K_f, or n chamber com
 window are computed first for all snakes in torch; then MuJoCo steps all snakes on a thread pool; then the
 sensors, the task rules and the APF reward are evaluated in numpy and written to the TensorDict.
 
-Observation zeta (Section III-B), for n links: rho_g, d(rho_g)/dt, theta_g, d(theta_g)/dt (zeta_1:4);
-kappa_1..n (zeta_5:8); the previous C1 outputs (zeta_9:14: C1's n raw tonic actions a1, its option index,
-its termination probability), which the env copies from the ``c1_feedback`` entry the policy writes into
-the step's input (zeros at a reset, option -1 meaning "none yet"); the contact vector f squashed by
-tanh(f / contact_scale) (zeta_15:24); distance and head-frame angle to the nearest obstacle surface
-(zeta_25:26). ``state`` is s = zeta_1:8.
+Observations (Section III-B's zeta, by name), for n links:
+
+====================  =========  ==============================================================================
+key                   width      value
+====================  =========  ==============================================================================
+``goal``              4          rho_g, d(rho_g)/dt, theta_g, d(theta_g)/dt (zeta_1:4)
+``curvature``         n          kappa_1..n (zeta_5:8)
+``contact``           2(n + 1)   the contact vector f squashed, tanh(f / contact_scale) (zeta_15:24)
+``nearest_obstacle``  2          distance to the nearest obstacle surface (clipped to obstacle_sensing_range) and
+                                 its head-frame bearing (zeta_25:26)
+``is_init``           1 (bool)   True at a reset and on the step after a snake diverged and the env reset it
+====================  =========  ==============================================================================
+
+zeta_9:14 (C1's previous outputs: its raw tonic actions a1, its option, its beta) are not the env's: they are
+C1's own memory, ``c1_prev_action`` / ``c1_prev_option`` / ``c1_prev_beta``, which C1 writes under ``("next",
+...)`` and whose reset values a :class:`~torchrl.envs.TensorDictPrimer` sets (see snakerl.controllers.c1). Each
+policy declares the keys it reads and concatenates them in a fixed order, so a new sensor is a new key that
+no trained policy reads. ``contact_force`` (raw f) and the rest are diagnostics no policy reads.
 
 Positions (goal distance, obstacle distances) are the head's; the velocity v of the APF reward, the jam
 detector and the missing rule (output ``velocity``) is the whole snake's centre-of-mass velocity averaged over
@@ -36,37 +48,21 @@ from snakerl.robot.builder import build_snake, contact_vector
 from snakerl.robot.pneumatics import Pneumatics
 
 DTYPE = torch.float32
-FLAG_KEYS = ("event", "jammed", "goal_reached", "diverged", "head_contact")
-VECTOR_KEYS = ("observation", "state", "contact_force", "obstacle", "curvature", "cpg_output", "head_position",
+FLAG_KEYS = ("event", "jammed", "goal_reached", "diverged", "head_contact", "is_init")
+VECTOR_KEYS = ("goal", "curvature", "contact", "nearest_obstacle", "contact_force", "cpg_output", "head_position",
                "head_velocity", "velocity", "goal_velocity", "goal_position", "tonic_input", "kf", "r_goal", "r_att",
                "r_rep")
 
 
-def c1_feedback_size(n_links: int) -> int:
-    """C1's outputs echoed in zeta_9:14: n raw tonic actions, the option index, the termination probability."""
-    return n_links + 2
+OBSERVATION_KEYS = ("goal", "curvature", "contact", "nearest_obstacle")  # the float observations a policy reads
 
 
-def contact_features(n_links: int) -> int:
-    """The last entries of zeta: the squashed contact vector (2 per body) and the nearest obstacle's distance
-    and bearing (zeta_15:26 for 4 links)."""
-    return 2 * (n_links + 1) + 2
-
-
-def head_contact_index(n_links: int) -> int:
-    """Where zeta holds tanh(f1), the head's first contact entry (zeta_15 for 4 links): the first contact feature."""
-    return observation_size(n_links) - contact_features(n_links)
-
-
-def observation_size(n_links: int) -> int:
-    return 4 + n_links + c1_feedback_size(n_links) + contact_features(n_links)
-
-
-def observation_scale(n_links: int) -> torch.Tensor:
-    """Typical magnitude of each zeta entry; policies divide by it so their inputs are O(1)."""
+def observation_layout(n_links: int) -> dict[str, list[float]]:
+    """Each float observation's typical magnitude, one value per entry (so its length is the entry's width):
+    policies divide their inputs by it so that they are O(1)."""
     n = n_links
-    parts = [[1.5, 0.2, np.pi, 2.0], [10.0] * n, [2.0] * n, [2.0, 1.0], [1.0] * (2 * (n + 1)), [0.5, np.pi]]
-    return torch.tensor([v for part in parts for v in part], dtype=DTYPE)
+    return {"goal": [1.5, 0.2, np.pi, 2.0], "curvature": [10.0] * n, "contact": [1.0] * (2 * (n + 1)),
+            "nearest_obstacle": [0.5, np.pi]}
 
 
 def heading_of(qpos: np.ndarray, bend: np.ndarray | None = None) -> np.ndarray:
@@ -113,15 +109,14 @@ class SnakeEnv(EnvBase):
             self.action_spec = Bounded(low=low.clone(), high=high.clone(), shape=(*b, n + 1), dtype=DTYPE)
         else:
             self.action_spec = Bounded(low=-1.0, high=1.0, shape=(*b, n), dtype=DTYPE)
-        sizes = {"observation": observation_size(n), "state": 4 + n, "contact_force": 2 * (n + 1), "obstacle": 2,
-                 "curvature": n, "cpg_output": n, "head_position": 2, "head_velocity": 2, "velocity": 2,
-                 "goal_velocity": 1, "goal_position": 2, "tonic_input": n, "kf": 1, "r_goal": 1, "r_att": 1, "r_rep": 1}
+        sizes = {key: len(scale) for key, scale in observation_layout(n).items()}
+        sizes.update({"contact_force": 2 * (n + 1), "cpg_output": n, "head_position": 2, "head_velocity": 2,
+                      "velocity": 2, "goal_velocity": 1, "goal_position": 2, "tonic_input": n, "kf": 1, "r_goal": 1,
+                      "r_att": 1, "r_rep": 1})
         spec = {k: Unbounded(shape=(*b, sizes[k]), dtype=DTYPE) for k in VECTOR_KEYS}
         spec.update({k: Binary(n=1, shape=(*b, 1), dtype=torch.bool) for k in FLAG_KEYS})
         spec["failure"] = Categorical(3, shape=(*b, 1), dtype=torch.int64)
-        spec["c1_feedback"] = Unbounded(shape=(*b, c1_feedback_size(n)), dtype=DTYPE)
         self.observation_spec = Composite(spec, shape=b)
-        self.state_spec = Composite(c1_feedback=Unbounded(shape=(*b, c1_feedback_size(n)), dtype=DTYPE), shape=b)
         self.reward_spec = Unbounded(shape=(*b, 1), dtype=DTYPE)
         self.done_spec = Composite(
             done=Binary(n=1, shape=(*b, 1), dtype=torch.bool),
@@ -147,8 +142,6 @@ class SnakeEnv(EnvBase):
         self.rho = np.zeros(N)
         self.theta = np.zeros(N)
         self.obstacles = np.zeros((N, self.snake.n_obstacles, 2))
-        self.feedback = np.zeros((N, c1_feedback_size(n)))
-        self.feedback[:, n] = -1.0
         self.held = np.zeros(N, dtype=bool)
 
     def hold(self, mask: np.ndarray | None) -> None:
@@ -208,8 +201,6 @@ class SnakeEnv(EnvBase):
         self.position[mask] = qpos[mask, :2]
         self.heading[mask] = heading_of(qpos[mask])  # straight after a reset
         self.task.steps[mask] = 0
-        self.feedback[mask] = 0.0
-        self.feedback[mask, self.n] = -1.0
         self._new_tasks(mask)
 
     # ------------------------------------------------------------------ EnvBase API
@@ -224,6 +215,7 @@ class SnakeEnv(EnvBase):
                             zeros, np.zeros((N, 2)))
         out["velocity"], out["goal_velocity"], out["head_contact"] = np.zeros((N, 2)), zeros, no
         out.update(self._flags(no, no, np.zeros(N, dtype=np.int64), no))
+        out["is_init"] = mask
         out.update({"r_goal": zeros, "r_att": zeros, "r_rep": zeros,
                     "tonic_input": np.full((self.num_envs, self.n), 0.5),
                     "kf": np.full((self.num_envs, 1), self.cfg.cpg.kf_max)})
@@ -258,8 +250,6 @@ class SnakeEnv(EnvBase):
         action = tensordict.get("action")
         if not np.isfinite(action.detach().numpy()).all():  # numpy's check costs a tenth of torch's here
             raise ValueError("action contains NaN or inf: every entry must be finite")
-        if "c1_feedback" in tensordict.keys():
-            self.feedback[:] = tensordict.get("c1_feedback").detach().numpy()  # in place: EnvBase's setattr is slow
         torque, psi_end, u_e, kf = self._window_torques(action)
         if self.held.any():
             touch, com_velocity, curvature_rad = self.physics.step(torque, ~self.held)
@@ -299,6 +289,7 @@ class SnakeEnv(EnvBase):
         out = self._observe(touch, curvature_rad, psi_end, rho_dot, theta_dot, head_velocity)
         out["velocity"], out["goal_velocity"], out["head_contact"] = velocity, goal_velocity, head_contact
         out.update(self._flags(jammed, reached, failure, diverged))
+        out["is_init"] = diverged
         out.update({"r_goal": r_goal, "r_att": r_att, "r_rep": r_rep, "tonic_input": u_e, "kf": kf})
         out["reward"] = total
         done = torch.from_numpy(truncated).unsqueeze(-1)
@@ -310,13 +301,12 @@ class SnakeEnv(EnvBase):
         f = contact_vector(touch)
         d_o, angle_o = self._nearest_obstacle()
         event = (np.linalg.norm(f, axis=1) > 0) | (d_o < self.cfg.event.detection_distance)
-        state = np.concatenate((np.stack((self.rho, rho_dot, self.theta, theta_dot), axis=1), kappa), axis=1)
-        obstacle = np.stack((np.minimum(d_o, self.cfg.obstacle_sensing_range), angle_o), axis=1)
-        observation = np.concatenate((state, self.feedback, np.tanh(f / self.cfg.contact_scale), obstacle), axis=1)
-        return {"observation": observation, "state": state, "contact_force": f, "obstacle": obstacle,
-                "curvature": kappa, "cpg_output": psi, "head_position": self.position.copy(),
-                "head_velocity": velocity, "goal_position": self.task.goal.copy(),
-                "c1_feedback": self.feedback.copy(), "event": event}
+        goal = np.stack((self.rho, rho_dot, self.theta, theta_dot), axis=1)
+        nearest = np.stack((np.minimum(d_o, self.cfg.obstacle_sensing_range), angle_o), axis=1)
+        return {"goal": goal, "curvature": kappa, "contact": np.tanh(f / self.cfg.contact_scale),
+                "nearest_obstacle": nearest, "contact_force": f, "cpg_output": psi,
+                "head_position": self.position.copy(), "head_velocity": velocity,
+                "goal_position": self.task.goal.copy(), "event": event}
 
     @staticmethod
     def _flags(jammed, reached, failure, diverged) -> dict:

@@ -93,7 +93,7 @@ def cases(cfg: Config) -> dict[str, Case]:
 
 FAILURE_TIMEOUT = 3
 STALL_WINDOW_S = 30.0
-TRACE_KEYS = ("head_position", "reward", "contact_force", "obstacle", "tonic_c1", "tonic_r2", "tonic_mixed", "kf",
+TRACE_KEYS = ("head_position", "reward", "contact_force", "nearest_obstacle", "tonic_c1", "tonic_r2", "tonic_mixed", "kf",
               "curvature", "event", "option", "beta")
 
 
@@ -138,7 +138,7 @@ def run_tests(env_cfg: EnvConfig, policy, tests: int, max_steps: int, seed: int,
     """Roll ``tests`` tasks. Returns per-test arrays, the head-link R2 samples on triggered steps (``r2``), and
     for the first ``traces`` tests per-step traces (with ``active``: the test still running)."""
     env = make_env(replace(env_cfg, episode_steps=max_steps + 1, failures_end_tasks=False), num_envs=tests,
-                   seed=seed)
+                   seed=seed, policy=policy)
     dt = env_cfg.control_dt
     tracker = TaskTracker(env_cfg, tests)
     r2_samples: list[np.ndarray] = []  # [steps, 3] rows (f1, u2, u) of triggered, still-running steps

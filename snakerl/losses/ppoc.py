@@ -40,8 +40,7 @@ class PPOCLoss(nn.Module):
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         cfg, c1 = self.cfg, self.c1
-        obs = td.get("observation")
-        means, term_logits, option_logits, prev = c1.heads(obs)
+        means, term_logits, option_logits, prev = c1.heads(td)
         option = td.get("option")  # [B, 1]
         advantage = td.get("advantage").detach()
         mean = means.gather(-2, option.unsqueeze(-1).expand(*option.shape, c1.n)).squeeze(-2)
@@ -54,7 +53,7 @@ class PPOCLoss(nn.Module):
         option_ratio = log_pi_omega.gather(-1, option) - td.get("option_log_prob")
         loss_option = _masked_mean(_clipped_surrogate(option_ratio, advantage, cfg.clip_epsilon), switched)
 
-        q = c1.q_values(obs)
+        q = c1.q_values(td)
         valid = (prev >= 0).unsqueeze(-1)
         prev_c = prev.clamp(min=0).unsqueeze(-1)
         v = (log_pi_omega.exp() * q).sum(-1, keepdim=True)

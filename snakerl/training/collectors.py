@@ -66,17 +66,17 @@ def make_collector(cfg: CollectorConfig | None, env, policy, frames_per_batch: i
 
 # ---------------------------------------------------------------------------------------------------- ray
 class EnvFactory:
-    """Picklable env constructor run inside a Ray worker."""
+    """Picklable env constructor run inside a Ray worker (with the primers of ``policy``, see ``make_env``)."""
 
-    def __init__(self, env_cfg: EnvConfig, num_envs: int, seed: int):
-        self.env_cfg, self.num_envs, self.seed = env_cfg, num_envs, seed
+    def __init__(self, env_cfg: EnvConfig, num_envs: int, seed: int, policy=None):
+        self.env_cfg, self.num_envs, self.seed, self.policy = env_cfg, num_envs, seed, policy
 
     def __call__(self):
         from snakerl import make_env
 
         torch.set_num_threads(1)
         os.environ.setdefault("RERUN_ANALYTICS", "0")
-        return make_env(self.env_cfg, self.num_envs, self.seed)
+        return make_env(self.env_cfg, self.num_envs, self.seed, policy=self.policy)
 
 
 class SegmentCollector(Collector):
@@ -137,7 +137,7 @@ class _RayPool:
         self.env, self.policy, self.workers = env, policy, w
         worker_env = replace(env.cfg, num_threads=cfg.cpus_per_worker)
         self.collector = RayCollector(
-            [EnvFactory(worker_env, env.num_envs // w, 0) for _ in range(w)], policy,
+            [EnvFactory(worker_env, env.num_envs // w, 0, policy) for _ in range(w)], policy,
             frames_per_batch=frames_per_batch, total_frames=2 ** 62, sync=True, update_after_each_batch=True,
             exploration_type=ExplorationType.RANDOM, trust_policy=True, collector_class=SegmentCollector,
             collector_kwargs={"auto_register_policy_transforms": False},
@@ -166,7 +166,8 @@ class _RayPool:
             self.level = level
 
     def sync_divergences(self) -> None:
-        self.env.divergence_count = self.divergence_base + sum(self._call("divergences"))
+        base = getattr(self.env, "base_env", self.env)  # the SnakeEnv under a TransformedEnv (its primers)
+        base.divergence_count = self.divergence_base + sum(self._call("divergences"))
 
     def shutdown(self) -> None:
         self.collector.shutdown()

@@ -74,7 +74,7 @@ def train_alone(cfg: Config, env_cfg: EnvConfig, out: Path, name: str, frames: i
     env_cfg = replace(env_cfg, actuation=spec.actuation)
     controller = _controller(cfg, name, env_cfg)
     player = spec.players[0]
-    env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed)
+    env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed, policy=controller.policy)
     trainer = Trainer(out, env, controller, {player.name: make_learner(controller, player, cfg.algo.ppo)},
                       cfg.budget, cfg.seed, curriculum, title, collector=cfg.collector)
     trainer.phase(out.name, player.name, frames)
@@ -129,7 +129,7 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
     fp = cfg.algo.fp
     controller = _controller(cfg, "contact_aware", env_cfg)
     load_networks(controller, run_dir / "pretrain", ["c1"])  # pi_1^0; R2 starts random (pi_2^0)
-    env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed)
+    env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed, policy=controller.policy)
     learners = {p: make_learner(controller, p, cfg.algo.ppo) for p in PLAYERS}
     trainer = Trainer(out, env, controller, learners, cfg.budget, cfg.seed, None,
                       "fictitious play: C1 + R2, obstacle field", collector=cfg.collector)
@@ -183,7 +183,7 @@ def _single_player(cfg: Config, env_cfg: EnvConfig, run_dir: Path, stage: str, c
     total = json.loads(summary.read_text())["frames"] if summary.exists() else \
         fp.eval_frames + fp.max_rounds * max(fp.phase_budget_frames)
     load_networks(controller, run_dir / "pretrain", ["c1"])
-    env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed)
+    env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed, policy=controller.policy)
     trainer = Trainer(out, env, controller, {"C1": make_learner(controller, "C1", cfg.algo.ppo)}, cfg.budget,
                       cfg.seed, None, f"{stage.replace('_', ' ')}: C1 alone, obstacle field", collector=cfg.collector)
     trainer.phase("evaluation", None, fp.eval_frames)
