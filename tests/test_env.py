@@ -11,6 +11,7 @@ from torchrl.envs.utils import check_env_specs
 from snakerl import make_env
 
 BALANCED = [0.5] * 4 + [0.5]  # u_e per link, K_f
+OBSERVATIONS = ("goal", "curvature", "contact", "nearest_obstacle")
 
 
 def open_loop_env(env_config, num_envs: int):
@@ -23,6 +24,34 @@ def open_loop_env(env_config, num_envs: int):
 def test_specs(env_config, scenario, num_envs):
     env = make_env(env_config(scenario), num_envs=num_envs, seed=0)
     check_env_specs(env, seed=0)
+    keys = set(env.observation_spec.keys())
+    assert {*OBSERVATIONS, "is_init", "contact_force"} <= keys
+    assert not {"observation", "state", "c1_feedback", "obstacle"} & keys
+    widths = {key: env.observation_spec[key].shape[-1] for key in OBSERVATIONS}
+    assert widths == {"goal": 4, "curvature": 4, "contact": 10, "nearest_obstacle": 2}
+    assert env.observation_spec["is_init"].dtype == torch.bool
+    td = env.reset()
+    assert td["is_init"].all()
+    torch.testing.assert_close(td["contact"], torch.tanh(td["contact_force"] / env.cfg.contact_scale))
+    td = env.step(env.rand_action(td))
+    assert not td["next", "is_init"].any()
+
+
+@pytest.mark.parametrize("controller", ["contact_aware", "ppoc_cpg"])
+def test_specs_with_the_primer_of_c1s_memory(env_config, controller):
+    from snakerl.config import ControllerConfig
+    from snakerl.controllers import build_controller
+
+    ctl = build_controller(ControllerConfig(name=controller, hidden=8, layers=2), env_config("train"))
+    env = make_env(env_config("train"), num_envs=3, seed=0, policy=ctl.policy)
+    check_env_specs(env, seed=0)
+    assert {"c1_prev_action", "c1_prev_option", "c1_prev_beta"} <= set(env.observation_spec.keys())
+    td = env.reset()
+    with torch.no_grad():  # the policy's next memory survives env.step and step_mdp moves it to the root
+        td = env.step(ctl.policy(td))
+        written = td["next", "c1_prev_option"].clone()
+        assert torch.equal(written, td["option"].float())
+        assert torch.equal(env.step_mdp(td)["c1_prev_option"], written)
 
 
 def test_partial_reset_touches_only_masked_snakes(env_config, drive):
@@ -39,7 +68,9 @@ def test_partial_reset_touches_only_masked_snakes(env_config, drive):
     np.testing.assert_array_equal(env.physics.obstacles[keep], obstacles[keep])
     assert torch.equal(env.cpg_state[keep], cpg[keep])
     np.testing.assert_array_equal(env.task.steps, np.where(mask, 0, steps))
-    assert torch.equal(out["observation"][keep], before["observation"][keep])
+    for key in OBSERVATIONS:
+        assert torch.equal(out[key][keep], before[key][keep]), key
+    assert out["is_init"].squeeze(-1).tolist() == mask.tolist()
     np.testing.assert_array_equal(env.physics.state[mask], np.tile(env.physics.initial_state, (2, 1)))
     assert (out["head_position"][mask] == 0).all()
     assert not np.isclose(env.task.goal[mask], goal[mask]).any()
@@ -97,6 +128,8 @@ def test_divergence_resets_only_that_snake(env_config, drive, monkeypatch, tmp_p
     _, after = drive(env, action, 30, td)
     _, after_ref = drive(ref, action, 30, td_ref)
     assert not after["diverged"].any() and env.divergence_count == 1
+    assert out["is_init"].squeeze(-1).tolist() == [False, True, False]  # the step after the divergence
+    assert not after["is_init"].any()
     gap = (after["head_position"][others] - after_ref["head_position"][others]).norm(dim=-1)
     assert gap.max() < 0.01  # only the pressure noise differs: the reset drew from the shared generator
 
@@ -165,9 +198,44 @@ def test_held_snakes_change_nothing_for_the_others(env_config, drive):
     td, out = drive(env, action, 15, td)
     _, out_ref = drive(ref, action, 15, td_ref)
     np.testing.assert_array_equal(env.physics.state[held], frozen)
-    for key in ("observation", "reward", "head_position", "velocity", "contact_force", "goal_position", "failure"):
+    for key in (*OBSERVATIONS, "reward", "head_position", "velocity", "contact_force", "goal_position", "failure"):
         assert torch.equal(out[key][~held], out_ref[key][~held]), key
     np.testing.assert_array_equal(env.physics.state[~held], ref.physics.state[~held])
     env.hold(None)
     td, out = drive(env, action, 2, td)
     assert not np.array_equal(env.physics.state[held], frozen)
+
+
+def test_a_divergence_sets_is_init_and_c1_chooses_a_fresh_option(env_config, monkeypatch, tmp_path):
+    """The step after the env reset a diverged snake has ``is_init`` set for that snake alone: the primer puts
+    C1's reset memory (option -1) in that step's ``next`` and C1 chooses a fresh option there, while the other
+    snakes keep theirs."""
+    from snakerl.config import ControllerConfig
+    from snakerl.controllers import build_controller
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo's warning log
+    torch.manual_seed(0)
+    ctl = build_controller(ControllerConfig(name="ppoc_cpg", hidden=8, layers=2), env_config("free"))
+    c1 = ctl["c1"]
+    last, kn = c1.actor.net[-1], c1.k * c1.n
+    with torch.no_grad():  # beta ~ 0: an option is kept until a reset; a fresh choice is option 0
+        last.weight[kn:] = 0.0
+        last.bias[kn: kn + c1.k] = -60.0
+        last.bias[kn + c1.k:] = torch.tensor([30.0] + [-30.0] * (c1.k - 1))
+    env = make_env(env_config("free", "env.goal.distance=100.0"), num_envs=3, seed=0, policy=ctl.policy)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        td = env.reset()
+        for _ in range(5):
+            td = env.step_mdp(env.step(ctl.policy(td)))
+        assert (td["c1_prev_option"] == 0).all() and not td["is_init"].any()
+        td["c1_prev_option"] = torch.ones(3, 1)  # every snake holds option 1
+        env.physics.state[1, env.physics.qvel_slice.start] = float("nan")
+        td = env.step(ctl.policy(td))
+        assert td["next", "diverged"].squeeze(-1).tolist() == [False, True, False]
+        assert td["next", "is_init"].squeeze(-1).tolist() == [False, True, False]
+        assert td["next", "c1_prev_option"].squeeze(-1).tolist() == [1.0, -1.0, 1.0]
+        assert torch.equal(td["next", "c1_prev_action"][1], torch.zeros(4))
+        td = ctl.policy(env.step_mdp(td))
+    assert td["option_switched"].squeeze(-1).tolist() == [False, True, False]
+    assert td["option"].squeeze(-1).tolist() == [1, 0, 1]

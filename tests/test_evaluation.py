@@ -18,6 +18,7 @@ from snakerl.evaluation.metrics import paired_difference, pool_tests, r2_respons
 from snakerl.evaluation.runner import CONTROLLERS, PAPER_ROWS, check_trained_settings, evaluate_run
 from snakerl.machine import fingerprint
 from snakerl.controllers import build_controller, hold_r2_neutral
+from snakerl.controllers.r2 import zeta_entries
 from snakerl.training.stages import FINAL_FILES
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -78,8 +79,7 @@ def test_r2_neutral_keeps_c1_and_the_mixer(env_config):
         output_layer.bias.fill_(3.0)  # a learned-looking R2: u2 ~ 0.95
     n = env_cfg.robot.n_links
     obs = torch.randn(4, 4 + n + n + 2 + 2 * (n + 1) + 2)
-    td = TensorDict({"observation": obs, "state": obs[:, : 4 + n], "event": torch.tensor([[True], [False]] * 2)},
-                    batch_size=[4])
+    td = TensorDict({**zeta_entries(obs, n), "event": torch.tensor([[True], [False]] * 2)}, batch_size=[4])
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         full = controller.policy(td.clone())
         neutral = hold_r2_neutral(controller)(td.clone())

@@ -9,9 +9,9 @@ import torch
 from tensordict import TensorDict
 
 from snakerl.config import PPOConfig
-from snakerl.env.snake_env import observation_size
 from snakerl.losses.ppoc import PPOCLoss
-from snakerl.controllers.c1 import OptionCriticC1
+from snakerl.controllers.c1 import OptionCriticC1, c1_input_size
+from snakerl.controllers.r2 import R2_IN_KEYS, zeta_entries, zeta_size
 
 torch.set_num_threads(1)
 pytestmark = pytest.mark.filterwarnings("ignore:Converting a tensor with requires_grad")
@@ -46,20 +46,25 @@ def tiny_c1(seed: int = 0) -> OptionCriticC1:
 
 def observations(prev: list[int], seed: int = 1) -> torch.Tensor:
     g = torch.Generator().manual_seed(seed)
-    obs = torch.randn(len(prev), observation_size(N), generator=g)
+    obs = torch.randn(len(prev), zeta_size(N), generator=g)
     obs[:, 4 + 2 * N] = torch.tensor(prev, dtype=torch.float32)
     return obs
+
+
+def zeta(td: TensorDict) -> torch.Tensor:
+    """The flat zeta of a batch's named entries (C1 reads its first c1_input_size entries)."""
+    return torch.cat([td[key] for key in R2_IN_KEYS], -1)
 
 
 def by_hand(c1: OptionCriticC1, obs: torch.Tensor, option: torch.Tensor):
     """Everything the loss needs, recomputed from the module's heads with plain torch ops, no gathers."""
     with torch.no_grad():
-        out = c1.actor(obs[:, : c1.obs_size])
+        out = c1.actor(obs[:, : c1_input_size(N)])
         k, n = c1.k, c1.n
         means = out[:, : k * n].reshape(-1, k, n)
         term_logits = out[:, k * n: k * n + k]
         option_logits = out[:, k * n + k:]
-        q = c1.critic(obs[:, : c1.obs_size])
+        q = c1.critic(obs[:, : c1_input_size(N)])
     rows = range(obs.shape[0])
     mean = torch.stack([means[i, option[i]] for i in rows])
     std = torch.stack([c1.log_std[option[i]].exp().detach() for i in rows])
@@ -75,7 +80,7 @@ def crafted_batch(c1: OptionCriticC1):
     log_prob = torch.distributions.Normal(mean, std).log_prob(action).sum(-1)
     log_pi = option_logits.log_softmax(-1)[torch.arange(len(OPTION)), option]
     td = TensorDict({
-        "observation": obs,
+        **zeta_entries(obs, N),
         "c1_action": action,
         "c1_log_prob": (log_prob - torch.tensor(RATIO).log()).unsqueeze(-1),
         "option": option.unsqueeze(-1),
@@ -141,7 +146,7 @@ def test_option_term_only_on_switched_steps(case):
 
 def test_termination_term_on_steps_with_a_previous_option(case):
     c1, td, out = case
-    _, _, term_logits, option_logits, q = by_hand(c1, td["observation"], td["option"].squeeze(-1))
+    _, _, term_logits, option_logits, q = by_hand(c1, zeta(td), td["option"].squeeze(-1))
     pi = option_logits.softmax(-1)
     terms = []
     for i, prev in enumerate(PREV):
@@ -165,7 +170,7 @@ def test_termination_term_ignores_the_taken_option(case):
 
 def test_entropy_terms(case):
     c1, td, out = case
-    _, std, _, option_logits, _ = by_hand(c1, td["observation"], td["option"].squeeze(-1))
+    _, std, _, option_logits, _ = by_hand(c1, zeta(td), td["option"].squeeze(-1))
     gauss = (0.5 + 0.5 * math.log(2 * math.pi) + std.log()).sum(-1).mean()
     p = option_logits.softmax(-1)
     categorical = -(p * p.log()).sum(-1).mean()
@@ -195,7 +200,7 @@ def single_step_batch(c1: OptionCriticC1, prev: int, option: int, adv: float) ->
     mean, std, _, option_logits, q = by_hand(c1, obs, torch.tensor([option]))
     action = mean + 0.7 * std
     return TensorDict({
-        "observation": obs, "c1_action": action,
+        **zeta_entries(obs, N), "c1_action": action,
         "c1_log_prob": torch.distributions.Normal(mean, std).log_prob(action).sum(-1, keepdim=True),
         "option": torch.tensor([[option]]), "option_switched": torch.tensor([[True]]),
         "option_log_prob": option_logits.log_softmax(-1)[:, option: option + 1],
@@ -204,7 +209,7 @@ def single_step_batch(c1: OptionCriticC1, prev: int, option: int, adv: float) ->
 
 
 def action_log_prob(c1, td) -> float:
-    mean, std, *_ = by_hand(c1, td["observation"], td["option"].squeeze(-1))
+    mean, std, *_ = by_hand(c1, zeta(td), td["option"].squeeze(-1))
     return float(torch.distributions.Normal(mean, std).log_prob(td["c1_action"]).sum())
 
 
@@ -224,7 +229,7 @@ def test_option_step_moves_pi_omega_with_the_advantage(adv):
     td = single_step_batch(c1, prev=-1, option=1, adv=adv)
 
     def log_pi() -> float:
-        return float(by_hand(c1, td["observation"], td["option"].squeeze(-1))[3].log_softmax(-1)[0, 1])
+        return float(by_hand(c1, zeta(td), td["option"].squeeze(-1))[3].log_softmax(-1)[0, 1])
 
     before = log_pi()
     one_step(c1, td, "loss_option")
@@ -238,12 +243,12 @@ def test_termination_step_lowers_beta_when_the_old_option_is_worth_keeping(cost,
     c1 = tiny_c1()
     prev = 1
     td = single_step_batch(c1, prev=prev, option=0, adv=0.0)
-    _, _, term_logits, option_logits, q = by_hand(c1, td["observation"], td["option"].squeeze(-1))
+    _, _, term_logits, option_logits, q = by_hand(c1, zeta(td), td["option"].squeeze(-1))
     a_omega = float(q[0, prev] - (option_logits.softmax(-1) * q).sum())
     assert (a_omega + cost > 0) == lowers  # |A_Omega| of an untrained tiny critic is far below 5
 
     def beta() -> float:
-        return float(by_hand(c1, td["observation"], td["option"].squeeze(-1))[2][0, prev].sigmoid())
+        return float(by_hand(c1, zeta(td), td["option"].squeeze(-1))[2][0, prev].sigmoid())
 
     before = beta()
     one_step(c1, td, "loss_termination", lr=0.1, cfg=cfg)
@@ -255,7 +260,7 @@ def test_critic_step_moves_q_of_taken_option_toward_target():
     c1 = tiny_c1()
     td = single_step_batch(c1, prev=0, option=1, adv=0.0)
     td["value_target"] = td["value_target"] + 0.5
-    q_before = float(c1.q_values(td["observation"])[0, 1])
+    q_before = float(c1.q_values(td)[0, 1])
     one_step(c1, td, "loss_critic")
-    q_after = float(c1.q_values(td["observation"])[0, 1])
+    q_after = float(c1.q_values(td)[0, 1])
     assert q_before < q_after < q_before + 0.5
