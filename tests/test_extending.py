@@ -27,7 +27,7 @@ def run(script: str, *args: str, env: dict | None = None) -> subprocess.Complete
 
 def test_a_controller_outside_the_package_trains_and_gets_a_row(tmp_path):
     plugin = [f"hydra.searchpath=[file://{PLUGINS / 'conf'}]", "controller=mlp_gaussian"]
-    env = {"PYTHONPATH": str(PLUGINS)}
+    env = {"PYTHONPATH": os.pathsep.join([str(PLUGINS), str(ROOT)])}  # this checkout's snakerl, not an install's
     run("train.py", "stage=train", f"run_dir={tmp_path / 'run'}", f"hydra.run.dir={tmp_path / 'h1'}", *SMOKE, *plugin,
         env=env)
     stage = tmp_path / "run" / "train_mlp_gaussian"

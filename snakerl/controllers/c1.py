@@ -78,7 +78,10 @@ class C1MemoryPrimer(TensorDictPrimer):
 
 def reset_memory(td: TensorDictBase) -> tuple[torch.Tensor, ...]:
     """C1's memory as read from ``td``, with the reset values where ``td`` has ``is_init`` set."""
-    memory = tuple(td.get(key) for key in C1_MEMORY_KEYS)
+    memory = tuple(td.get(key, None) for key in C1_MEMORY_KEYS)
+    if any(value is None for value in memory):
+        raise KeyError(f"C1 reads its memory {', '.join(C1_MEMORY_KEYS)}: build its env with "
+                       "snakerl.make_env(..., policy=policy), which adds the primer that sets them")
     is_init = td.get("is_init", None)
     if is_init is None:
         return memory
