@@ -21,7 +21,7 @@ BUDGET = BudgetConfig(num_envs=NUM_ENVS, frames_per_batch=FRAMES, checkpoint_eve
 def pretrain_trainer(run_dir, env_cfg):
     torch.manual_seed(0)
     ctl = build_controller(ControllerConfig(name="ppoc_cpg", hidden=16, layers=2), env_cfg)
-    env = make_env(env_cfg, NUM_ENVS, seed=0)
+    env = make_env(env_cfg, NUM_ENVS, seed=0, policy=ctl.policy)
     learner = make_learner(ctl, "C1", PPOConfig(minibatch_size=32, epochs=1))
     return Trainer(run_dir, env, ctl, {"C1": learner}, BUDGET, seed=0), ctl
 

@@ -89,6 +89,6 @@ def test_damped_single_player_trains_c1_through_the_neutral_mixer(smoke_pipeline
     with initialize_config_dir(version_base="1.3", config_dir=str(ROOT / "configs")):
         cfg = to_object(compose(config_name="config", overrides=["env=test", "budget=smoke"]))
     policy = controller_policy("single_player_damped", cfg, cfg.env, run)
-    td = policy(make_env(cfg.env, num_envs=3, seed=0).reset())
+    td = policy(make_env(cfg.env, num_envs=3, seed=0, policy=policy).reset())
     assert (td.get("tonic_r2") == 0.5).all() and torch.equal(policy.module[0].state_dict()["actor.net.0.weight"],
                                                               learned["actor.net.0.weight"])

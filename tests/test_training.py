@@ -59,7 +59,9 @@ def train_env_cfg(env_config):
 
 @pytest.fixture(scope="module")
 def env(train_env_cfg):
-    return make_env(train_env_cfg, NUM_ENVS, seed=0)
+    with torch.random.fork_rng():  # any C1 policy: the primer of its memory, which every controller here shares
+        c1_policy = build_controller(ControllerConfig(name="ppoc_cpg", hidden=4, layers=2), train_env_cfg).policy
+    return make_env(train_env_cfg, NUM_ENVS, seed=0, policy=c1_policy)
 
 
 def contact_aware(env_cfg, seed: int = 0):
@@ -224,7 +226,7 @@ class Killed(Exception):
 def pretrain_trainer(run_dir: Path, env_cfg, budget: BudgetConfig) -> tuple[Trainer, object]:
     torch.manual_seed(7)  # the networks' initial weights, as a seeded run would draw them
     ctl = build_controller(ControllerConfig(name="ppoc_cpg", hidden=16, layers=2), env_cfg)
-    env = make_env(env_cfg, NUM_ENVS, seed=0)
+    env = make_env(env_cfg, NUM_ENVS, seed=0, policy=ctl.policy)
     return Trainer(run_dir, env, ctl, {"C1": make_learner(ctl, "C1", PPO)}, budget, seed=3), ctl
 
 
