@@ -4,7 +4,6 @@ cleanup removes only the project's own temporary files, by name, and written fil
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import pytest
 
