@@ -43,10 +43,14 @@ from snakerl.config import CollectorConfig, ConfigError, EnvConfig
 
 PACKAGE_DIR = Path(__file__).resolve().parent.parent  # .../snakerl, shipped to the Ray workers
 
-# torchrl's Ray weight sync gives its torch.distributed rendezvous a fixed 60 s (``_DIST_TIMEOUT``, not a
-# parameter), and the rendezvous waits on a ConnectionInfo actor that needs a fresh Ray worker process: on two
-# cores shared with other jobs, starting one took longer and the run stopped with a DistStoreError. This module is
-# imported by the driver and by every worker (SegmentCollector lives here), so both sides get the longer wait.
+# torchrl's Ray weight sync gives its torch.distributed rendezvous a fixed 60 s, and the rendezvous waits on a
+# ConnectionInfo actor that needs a fresh Ray worker process: on two cores shared with other jobs, starting one took
+# longer and the run stopped with a DistStoreError. torchrl 0.15 has no parameter for it: RayWeightSyncScheme takes
+# only (strategy, backend), RayCollector passes no timeout to it, the module constant ``_DIST_TIMEOUT`` is what its
+# TCPStore and ProcessGroupGloo get on both sides (the ``timeout`` argument of its private
+# ``_setup_distributed_connection_sender`` is never read), and the one other documented path, ``weight_updater=``
+# (RayWeightUpdater), is deprecated. So the constant is patched; this module is imported by the driver and by every
+# worker (SegmentCollector lives here), so both sides get the longer wait.
 WEIGHT_SYNC_TIMEOUT = timedelta(minutes=10)
 _ray_weight_sync._DIST_TIMEOUT = WEIGHT_SYNC_TIMEOUT
 
