@@ -122,10 +122,8 @@ def time_paired(env, physics: BatchPhysics, steps: int) -> tuple[np.ndarray, np.
 
 def time_training(threads: int, batches: int, repeats: int) -> dict:
     """Env steps/s of collecting only and of collecting + learning (C1, PPOC), same collector set-up."""
-    from torchrl.collectors import Collector
-    from torchrl.envs.utils import ExplorationType
-
     from snakerl.controllers import build_controller
+    from snakerl.training.collectors import make_collector
     from snakerl.training.learners import make_learner
     from snakerl.training.loop import batch_metrics
 
@@ -139,10 +137,8 @@ def time_training(threads: int, batches: int, repeats: int) -> dict:
     shares = []  # per batch of a learning run: collecting time / (collecting + metrics + learning time)
 
     def run(learn: bool, n_batches: int) -> float:
-        collector = Collector(env, controller.policy, frames_per_batch=budget.frames_per_batch,
-                              total_frames=n_batches * budget.frames_per_batch,
-                              exploration_type=ExplorationType.RANDOM, trust_policy=True,
-                              auto_register_policy_transforms=False)
+        collector = make_collector(None, env, controller.policy, budget.frames_per_batch,
+                                   n_batches * budget.frames_per_batch, 0)
         start = mark = time.perf_counter()
         for batch in collector:
             collected = time.perf_counter()

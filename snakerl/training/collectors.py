@@ -4,6 +4,9 @@
 trainer always built it: a fresh one per segment, on the env the trainer has just reseeded, so a killed run
 resumes bit-identically.
 
+Both step the env under :func:`with_episode_stats` (torchrl's ``RewardSum`` and ``StepCounter``), so that a batch
+holds the return and length of every episode that ended in it.
+
 ``ray`` is torchrl's :class:`~torchrl.collectors.distributed.RayCollector` in synchronous mode: ``workers``
 remote actors, each a :class:`SegmentCollector` stepping its own ``SnakeEnv`` of ``budget.num_envs / workers``
 snakes, ``frames_per_batch / workers`` frames a batch; the learner stays in the driver, and the policy weights
@@ -36,6 +39,7 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
+from torchrl.envs import Compose, RewardSum, StepCounter, TransformedEnv
 from torchrl.envs.utils import ExplorationType
 from torchrl.weight_update import _ray as _ray_weight_sync
 
@@ -54,6 +58,17 @@ PACKAGE_DIR = Path(__file__).resolve().parent.parent  # .../snakerl, shipped to 
 WEIGHT_SYNC_TIMEOUT = timedelta(minutes=10)
 _ray_weight_sync._DIST_TIMEOUT = WEIGHT_SYNC_TIMEOUT
 
+EPISODE_RETURN = "episode_return"  # RewardSum: the reward summed since the episode's reset
+EPISODE_LENGTH = "episode_length"  # StepCounter: the steps since the episode's reset
+
+
+def with_episode_stats(env) -> TransformedEnv:
+    """``env`` with torchrl's RewardSum and StepCounter: every step carries its episode's return and length so far,
+    so the step that ends an episode holds the episode's own return. Neither transform draws a random number or
+    changes another key (StepCounter without ``max_steps`` only counts), so the learners see the same data."""
+    return TransformedEnv(env, Compose(RewardSum(in_keys=["reward"], out_keys=[EPISODE_RETURN]),
+                                       StepCounter(step_count_key=EPISODE_LENGTH)))
+
 
 def make_collector(cfg: CollectorConfig | None, env, policy, frames_per_batch: int, total_frames: int,
                    seed: int):
@@ -62,7 +77,7 @@ def make_collector(cfg: CollectorConfig | None, env, policy, frames_per_batch: i
     ``env`` has already been reseeded with ``seed`` and set to the curriculum level by the trainer.
     """
     if cfg is None or cfg.name == "local":
-        return Collector(env, policy, frames_per_batch=frames_per_batch, total_frames=total_frames,
+        return Collector(with_episode_stats(env), policy, frames_per_batch=frames_per_batch, total_frames=total_frames,
                          exploration_type=ExplorationType.RANDOM, trust_policy=True,
                          auto_register_policy_transforms=False)
     return _ray_pool(cfg, env, policy, frames_per_batch).segment(total_frames, seed)
@@ -80,7 +95,7 @@ class EnvFactory:
 
         torch.set_num_threads(1)
         os.environ.setdefault("RERUN_ANALYTICS", "0")
-        return make_env(self.env_cfg, self.num_envs, self.seed)
+        return with_episode_stats(make_env(self.env_cfg, self.num_envs, self.seed))
 
 
 class SegmentCollector(Collector):

@@ -31,7 +31,7 @@ from snakerl.env.snake_env import SnakeEnv
 from snakerl.machine import fingerprint
 from snakerl.controllers import Controller
 from snakerl.training.checkpoint import CheckpointError, load, load_into, save_atomic, write_text_atomic
-from snakerl.training.collectors import make_collector
+from snakerl.training.collectors import EPISODE_LENGTH, EPISODE_RETURN, make_collector
 from snakerl.training.curves import write_curves
 from snakerl.training.learners import Learner
 
@@ -46,7 +46,12 @@ class RunStopped(RuntimeError):
 
 
 def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float) -> dict[str, float]:
-    """What one collected batch says about the policy (rates over the tasks that ended in it)."""
+    """What one collected batch says about the policy (rates over the tasks that ended in it).
+
+    ``episode_reward`` estimates an episode's reward from every step of the batch, so each batch has one: it is
+    what the stop rules and the phase values read. ``episode_return`` and ``episode_length`` are the measured
+    means over the episodes that ended in the batch (collected under collectors.with_episode_stats), absent where
+    none did: at ``env.episode_steps`` 1000 and the paper's budget, an episode ends in one batch of eight."""
     nxt = batch.get("next")
     reward = nxt.get("reward")
     goals = int(nxt.get("goal_reached").sum())
@@ -63,6 +68,10 @@ def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float) 
         "event_fraction": float(nxt.get("event").float().mean()),
         "speed": float(nxt.get("velocity").norm(dim=-1).mean()),
     }
+    episode_end = nxt.get("done")
+    if EPISODE_RETURN in nxt.keys() and episode_end.any():
+        out[EPISODE_RETURN] = float(nxt.get(EPISODE_RETURN)[episode_end].mean())
+        out[EPISODE_LENGTH] = float(nxt.get(EPISODE_LENGTH)[episode_end].float().mean())
     if "option" in batch.keys():
         options = batch.get("option").flatten()
         for k in range(int(options.max()) + 1):
