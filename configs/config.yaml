@@ -6,6 +6,7 @@ defaults:
   - algo: fictitious_play
   - budget: paper       # smoke (tests, minutes) | paper (the committed results)
   - collector: local    # local (torchrl Collector) | ray (RayCollector over collector.workers Ray actors)
+  - logger: csv         # csv | tensorboard | wandb | none: where the training scalars stream (torchrl loggers)
   - _self_
 
 seed: 0

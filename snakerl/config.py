@@ -8,6 +8,7 @@ A failed check raises :class:`ConfigError`, whose one-line message names the fie
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -422,6 +423,25 @@ class CollectorConfig:
                "null or an integer >= 1", self.num_cpus)
 
 
+LOGGERS = ("csv", "tensorboard", "wandb", "none")
+LOGGERS_WITH_PACKAGE = ("tensorboard", "wandb")  # backends whose package (of the same name) torchrl does not bring
+
+
+@dataclass
+class LoggerConfig:
+    """Where the training scalars stream, a batch at a time (configs/logger/): torchrl's get_logger backends."""
+
+    name: str = "csv"  # csv | tensorboard | wandb: torchrl's CSVLogger, TensorboardLogger, WandbLogger; none: off
+    project: str = "snakerl"  # wandb: the project the runs go to
+
+    def __post_init__(self) -> None:
+        _check(self.name in LOGGERS, "logger.name", "|".join(LOGGERS), self.name)
+        _check(self.name not in LOGGERS_WITH_PACKAGE or importlib.util.find_spec(self.name) is not None,
+               "logger.name", f"a backend whose package is installed (pip install {self.name}), or csv|none", self.name)
+        _check(isinstance(self.project, str) and self.project != "", "logger.project", "a W&B project name",
+               self.project)
+
+
 @dataclass
 class ScenariosConfig:
     """Which scenario (a YAML under configs/env/) plays each role: every stage runs in its role's scenario."""
@@ -448,6 +468,7 @@ class Config:
     algo: AlgoConfig = MISSING
     budget: BudgetConfig = MISSING
     collector: CollectorConfig = field(default_factory=CollectorConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
     scenarios: ScenariosConfig = field(default_factory=ScenariosConfig)
     # free-form inputs of the evaluation/record scripts
     tests: Optional[int] = None  # evaluate/record: number of tasks (default budget.eval_tests)
@@ -484,6 +505,7 @@ def register() -> None:
     cs.store(group="algo", name="algo_schema", node=AlgoConfig)
     cs.store(group="budget", name="budget_schema", node=BudgetConfig)
     cs.store(group="collector", name="collector_schema", node=CollectorConfig)
+    cs.store(group="logger", name="logger_schema", node=LoggerConfig)
 
 
 def to_object(cfg: DictConfig | Any, schema: type | None = None) -> Any:

@@ -1,33 +1,124 @@
-"""Learning curves of a phase: CSV, a PNG plot and Rerun scalars, all regenerated from the history."""
+"""Learning curves of a stage: each batch's row appended to curves.csv and streamed through torchrl's logger
+(config group ``logger``: torchrl.record.loggers.get_logger), and at each checkpoint curves.png and curves.rrd
+drawn from the whole history.
+
+The logger writes under ``<stage>/logs/``: ``csv`` one file per scalar (``scalars/<name>.csv``, lines ``env
+steps,value``), ``tensorboard`` its event files, ``wandb`` the local files of the stage's W&B run (named after the
+stage, grouped by the run directory's name, in project ``logger.project``). A resumed stage continues its logger
+from the checkpoint (torchrl's logger ``state_dict``, which also resumes the same W&B run) and first drops what a
+killed process logged after that checkpoint: the CSV lines past it, and for TensorBoard the events past it
+(purged, as ``SummaryWriter(purge_step=...)`` does), so the resumed run's curves are those of an uninterrupted
+run. W&B cannot drop what it received: a resumed W&B run gets those batches again (the same values at the same
+env steps, a resume being bit-identical).
+"""
 
 from __future__ import annotations
 
 import csv
 import io
+import math
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from torchrl.record.loggers import Logger, get_logger  # noqa: E402
 
+from snakerl.config import LoggerConfig  # noqa: E402
 from snakerl.training.checkpoint import write_text_atomic  # noqa: E402
 
-PLOTTED = ("episode_reward", "success_rate", "task_length_s", "jam_fraction", "entropy", "option_usage")
+CURVES_CSV = "curves.csv"
+LOG_DIR = "logs"  # <stage>/logs/: the logger's files
 
 
-def write_curves(history: list[dict], out_dir: Path, title: str) -> None:
-    if not history:
-        return
-    out_dir.mkdir(parents=True, exist_ok=True)
-    keys = sorted({k for row in history for k in row})
-    text = io.StringIO(newline="")
-    writer = csv.DictWriter(text, fieldnames=keys)
-    writer.writeheader()
-    writer.writerows(history)
-    write_text_atomic(text.getvalue(), out_dir / "curves.csv")
-    _plot(history, out_dir / "curves.png", title)
-    _rerun(history, out_dir / "curves.rrd")
+class Curves:
+    """One stage's curves, opened on the history a (resumed) trainer starts from."""
+
+    def __init__(self, out_dir: Path, title: str, cfg: LoggerConfig, history: list[dict], frames: int,
+                 saved: dict | None):
+        self.out_dir, self.title = Path(out_dir), title
+        self.columns: list[str] = []
+        if history:  # a resume: the rows a killed process appended after its checkpoint go
+            self._rewrite_csv(history)
+        self.cfg = cfg
+        self.logger = open_logger(cfg, self.out_dir, frames, saved)
+
+    def add(self, history: list[dict]) -> None:
+        """The batch whose row ``history`` has just gained: one line of curves.csv and one step of the logger."""
+        row = history[-1]
+        if not row.keys() <= set(self.columns):
+            # A CSV header cannot grow in place, and the columns are known only as they first appear: a learner's
+            # loss terms (torchrl's ClipPPOLoss reports more or fewer by version and settings) with the first batch
+            # of its phase, an option's usage with the first batch that chose it. Only then is the file rewritten.
+            self._rewrite_csv(history)
+        else:
+            with open(self.out_dir / CURVES_CSV, "a", newline="") as f:
+                csv.DictWriter(f, fieldnames=self.columns).writerow(row)
+        if self.logger is not None:
+            self.logger.log_metrics(scalars(row), step=int(row["frames"]))
+
+    def state(self) -> dict | None:
+        """The logger's state (flushed) for a checkpoint; None without a logger."""
+        return None if self.logger is None else {"name": self.cfg.name, "state": self.logger.state_dict()}
+
+    def draw(self, history: list[dict]) -> None:
+        """curves.png and curves.rrd from the whole history: a picture and a recording are redrawn, not appended."""
+        if history:
+            _plot(history, self.out_dir / "curves.png", self.title)
+            _rerun(history, self.out_dir / "curves.rrd")
+
+    def close(self) -> None:
+        if self.logger is not None:
+            self.logger.close()
+
+    def _rewrite_csv(self, history: list[dict]) -> None:
+        self.columns = sorted({k for row in history for k in row})
+        text = io.StringIO(newline="")
+        writer = csv.DictWriter(text, fieldnames=self.columns)
+        writer.writeheader()
+        writer.writerows(history)
+        write_text_atomic(text.getvalue(), self.out_dir / CURVES_CSV)
+
+
+def scalars(row: dict) -> dict[str, float]:
+    """What the logger gets of a row: its finite numbers but the env steps, which are the step it is logged at."""
+    return {k: float(v) for k, v in row.items()
+            if k != "frames" and isinstance(v, (int, float)) and math.isfinite(v)}
+
+
+def open_logger(cfg: LoggerConfig, out_dir: Path, frames: int, saved: dict | None) -> Logger | None:
+    """torchrl's ``cfg.name`` logger for a stage directory whose checkpoint is at ``frames`` env steps, continuing
+    from ``saved`` (the checkpoint's logger state) where it is that logger's. A logger chosen anew on a resume gets
+    the batches from the resume on."""
+    if cfg.name == "none":
+        return None
+    state = None
+    if saved is not None and saved["name"] == cfg.name:
+        state = saved["state"] | {"log_dir": str(out_dir), "exp_name": LOG_DIR}  # the stage directory may have moved
+    (out_dir / LOG_DIR).mkdir(parents=True, exist_ok=True)  # W&B's dir must exist
+    logger = get_logger(cfg.name, str(out_dir), LOG_DIR, state_dict=state,
+                        wandb_kwargs={"project": cfg.project, "name": out_dir.name, "group": out_dir.parent.name,
+                                      "dir": str(out_dir / LOG_DIR)})
+    if cfg.name == "csv":
+        drop_past(Path(logger.experiment.log_dir) / "scalars", frames)
+    elif cfg.name == "tensorboard":  # torchrl's TensorboardLogger takes no purge_step: reopen its writer with one
+        from torch.utils.tensorboard import SummaryWriter
+
+        log_dir = logger.experiment.log_dir
+        logger.experiment.close()
+        logger.experiment = SummaryWriter(log_dir=log_dir, purge_step=frames + 1)
+    return logger
+
+
+def drop_past(scalars_dir: Path, last_step: int) -> None:
+    """Drop the lines (``step,value``) of torchrl's CSV scalar files logged after ``last_step``, and a last line a
+    kill cut short."""
+    for path in scalars_dir.rglob("*.csv"):
+        lines = path.read_text().splitlines(keepends=True)
+        kept = [line for line in lines if line.endswith("\n") and int(line.split(",")[0]) <= last_step]
+        if kept != lines:
+            write_text_atomic("".join(kept), path)
 
 
 def _series(history: list[dict], key: str) -> tuple[list, list]:

@@ -26,13 +26,13 @@ import torch
 from tensordict import TensorDictBase
 from tqdm import tqdm
 
-from snakerl.config import BudgetConfig, CollectorConfig
+from snakerl.config import BudgetConfig, CollectorConfig, LoggerConfig
 from snakerl.env.snake_env import SnakeEnv
 from snakerl.machine import fingerprint
 from snakerl.controllers import Controller
 from snakerl.training.checkpoint import CheckpointError, load, load_into, save_atomic, write_text_atomic
 from snakerl.training.collectors import EPISODE_LENGTH, EPISODE_RETURN, make_collector
-from snakerl.training.curves import write_curves
+from snakerl.training.curves import Curves
 from snakerl.training.learners import Learner
 
 CHECKPOINT = "checkpoint.pt"
@@ -134,7 +134,7 @@ class Trainer:
 
     def __init__(self, run_dir: Path, env: SnakeEnv, controller: Controller, learners: dict[str, Learner],
                  budget: BudgetConfig, seed: int, curriculum_success: float | None = None, title: str = "",
-                 collector: CollectorConfig | None = None):
+                 collector: CollectorConfig | None = None, logger: LoggerConfig | None = None):
         self.run_dir = Path(run_dir)
         self.env = env
         self.controller = controller
@@ -148,8 +148,9 @@ class Trainer:
         self._divergences = env.divergence_count
         torch.manual_seed(seed)
         path = self.run_dir / CHECKPOINT
-        if path.exists():
-            self._restore(path)
+        saved_logger = self._restore(path) if path.exists() else None
+        self.curves = Curves(self.run_dir, self.title, logger or LoggerConfig(), self.state.history, self.state.frames,
+                             saved_logger)
         commit = git_commit()
         if commit not in self.state.commits:
             self.state.commits.append(commit)
@@ -157,7 +158,8 @@ class Trainer:
             self.state.machines.append(fingerprint())
 
     # ------------------------------------------------------------------ checkpoints
-    def _restore(self, path: Path) -> None:
+    def _restore(self, path: Path) -> dict | None:
+        """Restore the checkpoint at ``path``; returns the logger state it holds (None: none, or an older one)."""
         ckpt = load(path)
         try:
             for name, net in self.controller.networks.items():
@@ -166,6 +168,7 @@ class Trainer:
                 learner.load_state_dict(ckpt["learners"][name])
             torch.set_rng_state(ckpt["torch_rng"])
             self.state = RunState(**ckpt["state"])
+            return ckpt.get("logger")
         except CheckpointError:
             raise
         except (KeyError, TypeError, ValueError, RuntimeError) as err:
@@ -179,10 +182,15 @@ class Trainer:
             "torch_rng": torch.get_rng_state(),
             "state": self.state.__dict__,
             "controller": self.controller.name,
+            "logger": self.curves.state(),
         }
         save_atomic(ckpt, self.run_dir / CHECKPOINT)
-        write_curves(self.state.history, self.run_dir, self.title)
+        self.curves.draw(self.state.history)
         write_run_info(self.run_dir, self.seed, self.state)
+
+    def close(self) -> None:
+        """Close the logger (a W&B run ends here, so the next stage's can start)."""
+        self.curves.close()
 
     # ------------------------------------------------------------------ phases
     def phase_rows(self, name: str) -> list[dict]:
@@ -250,6 +258,7 @@ class Trainer:
         row.update(phase=phase, iteration=self.state.iteration, frames=self.state.frames, level=self.state.level,
                    divergences=self.env.divergence_count)
         self.state.history.append(row)
+        self.curves.add(self.state.history)
         self._curriculum(row)
         return row
 

@@ -30,6 +30,7 @@ RUN_INFO = "run.json"
 IGNORED = ("run_dir", "stage", "device", "resume", "tests", "out", "steps", "budget.eval_tests",
            "budget.eval_max_steps")
 IGNORED_SUFFIXES = (".num_threads",)  # MuJoCo threads step independent snakes: the same numbers on any count
+IGNORED_PREFIXES = ("logger.",)  # where the training scalars stream, not what they are
 # Settings retired from the core (docs/research_log.md, "Retired from the core"), each with the value today's code
 # behaves as: a run recorded at that value resumes, one recorded at another value does not.
 RETIRED = {"controller.r2_mirror": False, "controller.r2_inputs": "all", "controller.mixing.mode": "linear",
@@ -85,7 +86,8 @@ def differences(recorded: dict, current: dict) -> dict[str, list]:
     old, new = flatten(recorded), flatten(current)
     defaults = schema_defaults()
     keys = sorted(k for k in old.keys() | new.keys()
-                  if k not in IGNORED and not k.endswith(IGNORED_SUFFIXES) and old.get(k) != new.get(k)
+                  if k not in IGNORED and not k.endswith(IGNORED_SUFFIXES) and not k.startswith(IGNORED_PREFIXES)
+                  and old.get(k) != new.get(k)
                   and not _tolerated(k, old.get(k, _ABSENT), new.get(k, _ABSENT), defaults))
     return {k: [old.get(k), new.get(k)] for k in keys}
 

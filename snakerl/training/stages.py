@@ -76,8 +76,9 @@ def train_alone(cfg: Config, env_cfg: EnvConfig, out: Path, name: str, frames: i
     player = spec.players[0]
     env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed)
     trainer = Trainer(out, env, controller, {player.name: make_learner(controller, player, cfg.algo.ppo)},
-                      cfg.budget, cfg.seed, curriculum, title, collector=cfg.collector)
+                      cfg.budget, cfg.seed, curriculum, title, collector=cfg.collector, logger=cfg.logger)
     trainer.phase(out.name, player.name, frames)
+    trainer.close()
     save_networks(controller, out)
     return out
 
@@ -132,7 +133,7 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
     env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed)
     learners = {p: make_learner(controller, p, cfg.algo.ppo) for p in PLAYERS}
     trainer = Trainer(out, env, controller, learners, cfg.budget, cfg.seed, None,
-                      "fictitious play: C1 + R2, obstacle field", collector=cfg.collector)
+                      "fictitious play: C1 + R2, obstacle field", collector=cfg.collector, logger=cfg.logger)
 
     def snapshot(phase: str):
         return lambda: save_networks(controller, out / "snapshots" / phase)
@@ -153,6 +154,7 @@ def fictitious_play(cfg: Config, env_cfg: EnvConfig, run_dir: Path) -> Path:
         converged = values_settled(values[-2], values[-1], fp.epsilon)
         if converged:
             break
+    trainer.close()
     save_networks(controller, out)
     summary = {"V": [v for v, _ in values], "V_sem": [e for _, e in values],
                "rounds": rounds, "converged": converged, "frames": trainer.state.frames}
@@ -185,8 +187,10 @@ def _single_player(cfg: Config, env_cfg: EnvConfig, run_dir: Path, stage: str, c
     load_networks(controller, run_dir / "pretrain", ["c1"])
     env = make_env(env_cfg, cfg.budget.num_envs, cfg.seed)
     trainer = Trainer(out, env, controller, {"C1": make_learner(controller, "C1", cfg.algo.ppo)}, cfg.budget,
-                      cfg.seed, None, f"{stage.replace('_', ' ')}: C1 alone, obstacle field", collector=cfg.collector)
+                      cfg.seed, None, f"{stage.replace('_', ' ')}: C1 alone, obstacle field", collector=cfg.collector,
+                      logger=cfg.logger)
     trainer.phase("evaluation", None, fp.eval_frames)
     trainer.phase("C-single", "C1", max(total - fp.eval_frames, cfg.budget.frames_per_batch))
+    trainer.close()
     save_networks(controller, out)
     return out
