@@ -26,9 +26,9 @@ has (snakerl.viz.rerun_log), it logs the controller's outputs per step:
 (control steps) to ``budget.eval_max_steps`` (trained) or 600 (gait). Replay with ``rerun FILE.rrd``.
 """
 
+import logging
 from dataclasses import replace
 from pathlib import Path
-
 
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -41,6 +41,7 @@ from snakerl.evaluation.runner import PAPER_ROWS, ROWS, case_env, controller_pol
 from snakerl.viz import TrajectoryRecorder, open_loop_gait, record_rollout
 
 DEFAULT_STEPS = 600
+log = logging.getLogger(__name__)
 TRAINED_NAME = {ROWS[name].kind: name for name in PAPER_ROWS}  # controller.name -> Table I name
 
 
@@ -57,6 +58,7 @@ def record_trained(cfg, steps: int) -> Path:
     tests = cfg.tests or 1
     out = output_file("out", cfg.out) if cfg.out else run / f"{name}.rrd"
     policy = controller_policy(name, cfg, env_cfg, run)
+    log.info("recording %s of %s for %d steps into %s", name, run, steps, out)
     env = snakerl.make_env(replace(env_cfg, episode_steps=steps + 1), num_envs=tests, seed=cfg.seed)
     extra = dict(spec.record_keys or {})
     views = sorted({path.split("/")[0] for path in extra})
@@ -74,9 +76,11 @@ def main(cfg, raw) -> None:
         out = record_trained(cfg, steps)
     else:
         out = output_file("out", cfg.out) if cfg.out else run_dir(cfg) / "gait.rrd"
+        log.info("recording the open-loop gait (%s scenario) for %d steps into %s", cfg.env.scenario, steps, out)
         env = snakerl.make_env(cfg.env, num_envs=1, seed=cfg.seed)
         with TrajectoryRecorder(out, env) as recorder:
             record_rollout(env, open_loop_gait(env), recorder, steps)
+    log.info("wrote %s (replay: rerun %s)", out, out)
     print(out)
 
 

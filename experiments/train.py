@@ -12,11 +12,14 @@ use the settings recorded in its run.json (or resume=force).
 
 from __future__ import annotations
 
+import logging
 
-from snakerl.cli import entry, env_chosen, run_dir, scenario_envs
+from snakerl.cli import entry, env_chosen, hydra_dir, run_dir, scenario_envs
 from snakerl.config import ConfigError
 from snakerl.pipeline import check, run_stage
 from snakerl.training.rundir import claim, settings
+
+log = logging.getLogger(__name__)
 
 
 @entry
@@ -27,8 +30,10 @@ def main(cfg, raw):
     check(cfg)
     envs = scenario_envs(cfg)
     path = run_dir(cfg)
+    log.info("run directory: %s (Hydra's config and this log: %s)", path.resolve(), hydra_dir())
     with claim(path, settings(raw, envs), force=cfg.resume == "force"):
         run_stage(cfg, envs, path)
+    log.info("done: %s", path.resolve())
 
 
 if __name__ == "__main__":

@@ -122,15 +122,16 @@ def env_chosen() -> bool:
     return any(o.partition("=")[0].lstrip("+~") == "env" for o in HydraConfig.get().overrides.task)
 
 
+def hydra_dir() -> Path:
+    """Hydra's output directory (``outputs/DATE/TIME/`` or ``hydra.run.dir``): ``.hydra/`` and ``<script>.log``."""
+    from hydra.core.hydra_config import HydraConfig
+
+    return Path(HydraConfig.get().runtime.output_dir)
+
+
 def run_dir(cfg: Config) -> Path:
     """The run directory: ``run_dir`` if set, else Hydra's output directory."""
-    if cfg.run_dir:
-        path = Path(cfg.run_dir)
-    else:
-        from hydra.core.hydra_config import HydraConfig
-
-        path = Path(HydraConfig.get().runtime.output_dir)
-    return output_dir("run_dir", str(path))
+    return output_dir("run_dir", cfg.run_dir or str(hydra_dir()))
 
 
 def output_file(name: str, value: str) -> Path:

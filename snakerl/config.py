@@ -381,6 +381,7 @@ class AlgoConfig:
 class BudgetConfig:
     """How much compute a run gets; `smoke` is for tests, `paper` makes the results."""
 
+    name: str = "paper"  # the YAML's name: evaluation says when the controllers it meets were trained on `smoke`
     num_envs: int = 32
     frames_per_batch: int = 4096
     pretrain_frames: int = 1_500_000
@@ -391,6 +392,8 @@ class BudgetConfig:
     eval_max_steps: int = 1200  # control steps an evaluation task may take before it counts as failed
 
     def __post_init__(self) -> None:
+        _check(isinstance(self.name, str) and self.name.isidentifier(), "budget.name",
+               "the budget's name (letters, digits, _)", self.name)
         _integer("budget.num_envs", self.num_envs, 1, MAX_NUM_ENVS)
         _integer("budget.frames_per_batch", self.frames_per_batch, 1, MAX_FRAMES_PER_BATCH)
         _integer("budget.eval_tests", self.eval_tests, 1, MAX_NUM_ENVS)

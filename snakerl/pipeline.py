@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+import time
 from pathlib import Path
 
 from snakerl.config import Config, ConfigError, EnvConfig
@@ -9,6 +11,7 @@ from snakerl.controllers import spec_of
 from snakerl.training.stages import STAGES
 
 PIPELINE = ("pretrain", "vanilla", "fictitious_play", "single_player", "evaluate")
+log = logging.getLogger(__name__)
 
 
 def stage_names(cfg: Config) -> tuple[str, ...]:
@@ -24,13 +27,19 @@ def check(cfg: Config) -> None:
 
 
 def run_stage(cfg: Config, envs: dict[str, EnvConfig], run_dir: Path) -> None:
-    for name in stage_names(cfg):
+    """Run the stages in order, logging each one's start, end and output."""
+    names = stage_names(cfg)
+    for i, name in enumerate(names, 1):
+        env_cfg = envs["test" if name == "evaluate" else STAGES[name].role]
+        log.info("stage %d of %d: %s (%s scenario) starts", i, len(names), name, env_cfg.scenario)
+        start = time.monotonic()
         if name == "evaluate":
             from snakerl.evaluation.plots import make_figures
             from snakerl.evaluation.runner import evaluate_run
 
-            metrics = evaluate_run(cfg, envs["test"], run_dir)
-            make_figures(run_dir, cfg, envs["test"], r2_responses=metrics["r2_response_by_run"])
+            metrics = evaluate_run(cfg, env_cfg, run_dir)
+            make_figures(run_dir, cfg, env_cfg, r2_responses=metrics["r2_response_by_run"])
+            out = run_dir
         else:
-            entry = STAGES[name]
-            entry.run(cfg, envs[entry.role], run_dir)
+            out = STAGES[name].run(cfg, env_cfg, run_dir)
+        log.info("stage %s ended after %.0f s: %s", name, time.monotonic() - start, out)

@@ -82,7 +82,8 @@ def pytest_collection_modifyitems(items):
 
 @pytest.fixture(scope="session")
 def smoke_pipeline(tmp_path_factory) -> Path:
-    """One run of the whole pipeline through the CLI at budget=smoke, shared by the tests that read it."""
+    """One run of the whole pipeline through the CLI at budget=smoke, shared by the tests that read it; what it
+    printed is kept beside Hydra's log, in ``hydra/stdout.txt`` and ``hydra/stderr.txt``."""
     run = tmp_path_factory.mktemp("smoke_pipeline")
     root = Path(CONFIG_DIR).parent
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
@@ -90,6 +91,8 @@ def smoke_pipeline(tmp_path_factory) -> Path:
                            *SMOKE_PIPELINE, f"hydra.run.dir={run / 'hydra'}"], cwd=root, env=env,
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
+    (run / "hydra" / "stdout.txt").write_text(done.stdout)
+    (run / "hydra" / "stderr.txt").write_text(done.stderr)
     return run
 
 

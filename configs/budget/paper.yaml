@@ -1,6 +1,7 @@
 # @package _global_
 # The budget that makes the committed results (see README for the wall time on 2 cores).
 budget:
+  name: paper
   num_envs: 32
   frames_per_batch: 4096
   pretrain_frames: 1500000

@@ -1,6 +1,7 @@
 # @package _global_
 # Tiny budget for tests: every stage, and the whole pipeline, in well under 2 minutes on 2 cores.
 budget:
+  name: smoke
   num_envs: 4
   frames_per_batch: 256
   pretrain_frames: 512

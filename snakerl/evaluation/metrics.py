@@ -63,6 +63,27 @@ def _metrics(rec: dict, idx: np.ndarray, velocity: str = "head_path", time_per_g
     return row
 
 
+def nan_mean(values) -> float:
+    """The mean of the values that are not nan; nan where none is (np.nanmean would warn "Mean of empty slice")."""
+    values = np.asarray(values, dtype=float)
+    return float(np.nanmean(values)) if not np.isnan(values).all() else float("nan")
+
+
+def nan_std(values) -> float:
+    """The standard deviation of the values that are not nan; nan where none is."""
+    values = np.asarray(values, dtype=float)
+    return float(np.nanstd(values)) if not np.isnan(values).all() else float("nan")
+
+
+def interval95(values) -> list[float]:
+    """The 2.5th and 97.5th percentiles of the values that are not nan (a bootstrap's 95% interval); nan where
+    none is, as with no success in any resample the time per goal (np.nanpercentile would warn "All-NaN slice")."""
+    values = np.asarray(values, dtype=float)
+    if np.isnan(values).all():
+        return [float("nan"), float("nan")]
+    return [float(np.nanpercentile(values, 2.5)), float(np.nanpercentile(values, 97.5))]
+
+
 def failure_counts(rec: dict) -> dict[str, int]:
     counts = {name: int((rec["failure"] == code).sum()) for code, name in FAILURES}
     counts["timeout_stalled"] = int(rec["stalled"].sum())
@@ -76,8 +97,7 @@ def summarise(rec: dict, seed: int = 0) -> dict:
     point = _metrics(rec, np.arange(n))
     rng = np.random.default_rng(seed)
     samples = [_metrics(rec, rng.integers(0, n, n)) for _ in range(BOOTSTRAP)]
-    ci = {k: [float(np.nanpercentile([s[k] for s in samples], 2.5)),
-              float(np.nanpercentile([s[k] for s in samples], 97.5))] for k in METRICS}
+    ci = {k: interval95([s[k] for s in samples]) for k in METRICS}
     everything = np.arange(n)
     readings = {
         "velocity": {v: _metrics(rec, everything, velocity=v)["avg_linear_velocity"] for v in VELOCITY_READINGS},
@@ -105,8 +125,7 @@ def paired_difference(a: dict, b: dict, seed: int = 0, keys: tuple[str, ...] = M
     point = diff(np.arange(n))
     rng = np.random.default_rng(seed)
     samples = [diff(rng.integers(0, n, n)) for _ in range(BOOTSTRAP)]
-    ci = {k: [float(np.nanpercentile([s[k] for s in samples], 2.5)),
-              float(np.nanpercentile([s[k] for s in samples], 97.5))] for k in keys}
+    ci = {k: interval95([s[k] for s in samples]) for k in keys}
     return {k: float(v) for k, v in point.items()} | {"ci95": ci, "tests": n}
 
 
@@ -147,8 +166,13 @@ def write_table(metrics: dict, path: Path, paper: bool) -> None:
     rows = metrics["controllers"]
     runs = len(metrics["runs"])
     lines = [f"Performance comparison: {metrics['tests']} tasks per controller ({metrics['scenario']}), seed "
-             f"{metrics['seed']}" + (f", mean over {runs} runs" if runs > 1 else ""), "",
-             "| Method | " + " | ".join(COLUMNS.values()) + " | Failures |", "|---" * (len(COLUMNS) + 2) + "|"]
+             f"{metrics['seed']}" + (f", mean over {runs} runs" if runs > 1 else ""), ""]
+    smoke = metrics.get("smoke_budget_runs")
+    if smoke:
+        which = "these controllers were" if runs == 1 else f"{len(smoke)} of the {runs} runs were"
+        lines += [f"**Untrained controllers (smoke budget)**: {which} trained with `budget=smoke`, a few hundred env "
+                  "steps per stage to test the pipeline, so these numbers say nothing about the method.", ""]
+    lines += ["| Method | " + " | ".join(COLUMNS.values()) + " | Failures |", "|---" * (len(COLUMNS) + 2) + "|"]
     for name, m in rows.items():
         cells = [_cell(m[k], m["ci95"][k]) for k in METRICS]
         f = m["failures"]

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import math
 import re
 from dataclasses import replace
@@ -51,6 +52,7 @@ WINDOW_S = 6.0  # length of a Fig. 11 window
 LEAD_S = 0.5  # time shown before a contact's onset
 DPI = 110
 PHASE_COLOURS = {"evaluation": "0.85", "R": "#f4c7a1", "C": "#a9c8ec"}
+log = logging.getLogger(__name__)
 
 
 # ---------------------------------------------------------------------------------------------- histories
@@ -405,5 +407,6 @@ def make_figures(run_dir: Path, cfg: Config, env_cfg: EnvConfig, out: Path | Non
                        plot_navigation_paths(run, cfg, env_cfg, where / f"{Path(FIG10).stem}{tag}.png"),
                        plot_event_actions(run, cfg, env_cfg, where / f"{Path(FIG11).stem}{tag}.png", r2_response=r2)):
             if result is not None:
+                log.info("wrote %s", result)
                 written.append(result)
     return written

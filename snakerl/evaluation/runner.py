@@ -21,6 +21,7 @@ Every registered controller trained by ``stage=train`` (its directory ``train_<n
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -31,13 +32,15 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from snakerl import make_env
 from snakerl.config import Config, ConfigError, EnvConfig, EventConfig, MixingConfig
 from snakerl.env.task import FAILURE_NONE, TaskState, gait_window_steps, update_rules
-from snakerl.evaluation.metrics import (METRICS, paired_difference, pool_tests, r2_response, scenario_text, summarise,
-                                        write_table)
+from snakerl.evaluation.metrics import (METRICS, nan_mean, nan_std, paired_difference, pool_tests, r2_response,
+                                        scenario_text, summarise, write_table)
 from snakerl.machine import fingerprint
 from snakerl.controllers import CONTROLLERS as REGISTERED
 from snakerl.controllers import as_controller, build_controller, hold_r2_neutral, load_networks, spec_of
 from snakerl.training.checkpoint import write_text_atomic
 from snakerl.training.rundir import recorded_settings
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -226,12 +229,18 @@ def evaluate_one(cfg: Config, env_cfg: EnvConfig, run: Path, tests: int, seed: i
                  rows: dict[str, Case]) -> dict:
     """Every row of ``rows`` whose networks ``run`` has, on the same ``tests`` tasks: {name: raw per-test record}."""
     records = {}
-    for name, case in rows.items():
-        if not case.trained(run):
-            continue
+    trained = [name for name, case in rows.items() if case.trained(run)]
+    for i, name in enumerate(trained, 1):
+        log.info("evaluating %s, row %d of %d: %d tests of up to %d steps (%s)", name, i, len(trained), tests,
+                 cfg.budget.eval_max_steps, run)
         env = case_env(name, env_cfg)
         records[name] = run_tests(env, controller_policy(name, cfg, env, run), tests, cfg.budget.eval_max_steps, seed)
     return records
+
+
+def smoke_trained(run: Path) -> bool:
+    """Whether ``run``'s run.json says it trained on ``budget=smoke``: its controllers are untrained."""
+    return (recorded_settings(run) or {}).get("budget.name") == "smoke"
 
 
 def holds_stages(path: Path) -> bool:
@@ -283,11 +292,15 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path, names: tuple[st
                                     "time_per_goal": "successes"},
                "tests": tests, "seed": cfg.seed, "runs": list(per_run), "scenario": scenario_text(env_cfg),
                "machine": fingerprint()}
+    smoke = [label for label, run in zip(per_run, runs) if smoke_trained(run)]
+    if smoke:
+        metrics["smoke_budget_runs"] = smoke
     out = Path(cfg.out) if cfg.out else run_dir
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(json.dumps(metrics, indent=2), out / "metrics.json")
     write_table(metrics, out / "table.md", paper=env_cfg.scenario == "test")
     print((out / "table.md").read_text())
+    log.info("wrote %s and %s", out / "metrics.json", out / "table.md")
     return metrics
 
 
@@ -300,13 +313,13 @@ def mean_over_runs(rows: dict[str, dict], names: list[str] | None = None) -> dic
         if not per:
             continue
         first = next(iter(per.values()))
-        mean = {k: float(np.nanmean([r[k] for r in per.values()])) for k in METRICS}
-        spread = {k: float(np.nanstd([r[k] for r in per.values()])) for k in METRICS}
+        mean = {k: nan_mean([r[k] for r in per.values()]) for k in METRICS}
+        spread = {k: nan_std([r[k] for r in per.values()]) for k in METRICS}
         failures = {k: sum(r["failures"][k] for r in per.values()) for k in first["failures"]}
         out[name] = mean | {"tests": sum(r["tests"] for r in per.values()), "failures": failures,
                             "std_across_seeds": spread,
-                            "ci95": {k: [float(np.nanmean([r["ci95"][k][i] for r in per.values()]))
-                                         for i in (0, 1)] for k in METRICS},
+                            "ci95": {k: [nan_mean([r["ci95"][k][i] for r in per.values()]) for i in (0, 1)]
+                                     for k in METRICS},
                             "readings": _mean_readings([r["readings"] for r in per.values()]),
                             "seeds": per}
     return out
@@ -319,7 +332,7 @@ def _mean_readings(readings: list[dict]) -> dict:
         return {k: _mean_readings([r[k] for r in readings]) for k in first}
     if isinstance(first, int) and not isinstance(first, bool):
         return int(sum(readings))
-    return float(np.nanmean(readings))
+    return nan_mean(readings)
 
 
 def stage_policy(stage_dir: Path, env_cfg: EnvConfig | None = None):

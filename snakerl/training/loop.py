@@ -41,6 +41,11 @@ CURRICULUM_TASKS = 128  # tasks ended over the window: slow snakes end few tasks
 MAX_DIVERGED_FRACTION = 0.5  # of a batch's snake steps: above it the batch teaches nothing but resets
 
 
+def _rate(value: float) -> str:
+    """A rate for a progress bar: "-" where no task ended in the batch (nan)."""
+    return "-" if math.isnan(value) else f"{value:.2f}"
+
+
 class RunStopped(RuntimeError):
     """Training cannot go on (non-finite loss or weights, diverging physics); the last good checkpoint is kept."""
 
@@ -228,7 +233,7 @@ class Trainer:
                 row = self._iteration(name, batch, active)
                 record["frames"] += batch.numel()
                 bar.update(batch.numel())
-                bar.set_postfix(reward=f"{row['episode_reward']:.2f}", success=f"{row['success_rate']:.2f}",
+                bar.set_postfix(reward=f"{row['episode_reward']:.2f}", success=_rate(row["success_rate"]),
                                 level=self.state.level)
                 phase_rows = self.phase_rows(name)
                 record["value"] = phase_value(phase_rows)[0]

@@ -27,6 +27,7 @@ import rerun.blueprint as rrb
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
+from tqdm import tqdm
 
 from snakerl.config import ConfigError
 
@@ -191,7 +192,7 @@ def record_rollout(env, policy_fn: Callable[[TensorDictBase], TensorDictBase], r
     dt = env.cfg.control_dt
     td = env.reset()
     recorder.log_step(td, 0.0)
-    for k in range(1, steps + 1):
+    for k in tqdm(range(1, steps + 1), desc="recording", unit="step", dynamic_ncols=True, mininterval=1.0):
         td = env.step(policy_fn(td))
         recorder.log_step(td["next"], k * dt, {path: td[key] for path, key in (extra_keys or {}).items()})
         td = env.maybe_reset(env.step_mdp(td))
