@@ -8,6 +8,7 @@ A failed check raises :class:`ConfigError`, whose one-line message names the fie
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -380,6 +381,7 @@ class AlgoConfig:
 class BudgetConfig:
     """How much compute a run gets; `smoke` is for tests, `paper` makes the results."""
 
+    name: str = "paper"  # the YAML's name: evaluation says when the controllers it meets were trained on `smoke`
     num_envs: int = 32
     frames_per_batch: int = 4096
     pretrain_frames: int = 1_500_000
@@ -390,6 +392,8 @@ class BudgetConfig:
     eval_max_steps: int = 1200  # control steps an evaluation task may take before it counts as failed
 
     def __post_init__(self) -> None:
+        _check(isinstance(self.name, str) and self.name.isidentifier(), "budget.name",
+               "the budget's name (letters, digits, _)", self.name)
         _integer("budget.num_envs", self.num_envs, 1, MAX_NUM_ENVS)
         _integer("budget.frames_per_batch", self.frames_per_batch, 1, MAX_FRAMES_PER_BATCH)
         _integer("budget.eval_tests", self.eval_tests, 1, MAX_NUM_ENVS)
@@ -422,6 +426,25 @@ class CollectorConfig:
                "null or an integer >= 1", self.num_cpus)
 
 
+LOGGERS = ("csv", "tensorboard", "wandb", "none")
+LOGGERS_WITH_PACKAGE = ("tensorboard", "wandb")  # backends whose package (of the same name) torchrl does not bring
+
+
+@dataclass
+class LoggerConfig:
+    """Where the training scalars stream, a batch at a time (configs/logger/): torchrl's get_logger backends."""
+
+    name: str = "csv"  # csv | tensorboard | wandb: torchrl's CSVLogger, TensorboardLogger, WandbLogger; none: off
+    project: str = "snakerl"  # wandb: the project the runs go to
+
+    def __post_init__(self) -> None:
+        _check(self.name in LOGGERS, "logger.name", "|".join(LOGGERS), self.name)
+        _check(self.name not in LOGGERS_WITH_PACKAGE or importlib.util.find_spec(self.name) is not None,
+               "logger.name", f"a backend whose package is installed (pip install {self.name}), or csv|none", self.name)
+        _check(isinstance(self.project, str) and self.project != "", "logger.project", "a W&B project name",
+               self.project)
+
+
 @dataclass
 class ScenariosConfig:
     """Which scenario (a YAML under configs/env/) plays each role: every stage runs in its role's scenario."""
@@ -448,6 +471,7 @@ class Config:
     algo: AlgoConfig = MISSING
     budget: BudgetConfig = MISSING
     collector: CollectorConfig = field(default_factory=CollectorConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
     scenarios: ScenariosConfig = field(default_factory=ScenariosConfig)
     # free-form inputs of the evaluation/record scripts
     tests: Optional[int] = None  # evaluate/record: number of tasks (default budget.eval_tests)
@@ -484,6 +508,7 @@ def register() -> None:
     cs.store(group="algo", name="algo_schema", node=AlgoConfig)
     cs.store(group="budget", name="budget_schema", node=BudgetConfig)
     cs.store(group="collector", name="collector_schema", node=CollectorConfig)
+    cs.store(group="logger", name="logger_schema", node=LoggerConfig)
 
 
 def to_object(cfg: DictConfig | Any, schema: type | None = None) -> Any:

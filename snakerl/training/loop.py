@@ -26,13 +26,13 @@ import torch
 from tensordict import TensorDictBase
 from tqdm import tqdm
 
-from snakerl.config import BudgetConfig, CollectorConfig
+from snakerl.config import BudgetConfig, CollectorConfig, LoggerConfig
 from snakerl.env.snake_env import SnakeEnv
 from snakerl.machine import fingerprint
 from snakerl.controllers import Controller
 from snakerl.training.checkpoint import CheckpointError, load, load_into, save_atomic, write_text_atomic
-from snakerl.training.collectors import make_collector
-from snakerl.training.curves import write_curves
+from snakerl.training.collectors import EPISODE_LENGTH, EPISODE_RETURN, make_collector
+from snakerl.training.curves import Curves
 from snakerl.training.learners import Learner
 
 CHECKPOINT = "checkpoint.pt"
@@ -41,12 +41,22 @@ CURRICULUM_TASKS = 128  # tasks ended over the window: slow snakes end few tasks
 MAX_DIVERGED_FRACTION = 0.5  # of a batch's snake steps: above it the batch teaches nothing but resets
 
 
+def _rate(value: float) -> str:
+    """A rate for a progress bar: "-" where no task ended in the batch (nan)."""
+    return "-" if math.isnan(value) else f"{value:.2f}"
+
+
 class RunStopped(RuntimeError):
     """Training cannot go on (non-finite loss or weights, diverging physics); the last good checkpoint is kept."""
 
 
 def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float) -> dict[str, float]:
-    """What one collected batch says about the policy (rates over the tasks that ended in it)."""
+    """What one collected batch says about the policy (rates over the tasks that ended in it).
+
+    ``episode_reward`` estimates an episode's reward from every step of the batch, so each batch has one: it is
+    what the stop rules and the phase values read. ``episode_return`` and ``episode_length`` are the measured
+    means over the episodes that ended in the batch (collected under collectors.with_episode_stats), absent where
+    none did: at ``env.episode_steps`` 1000 and the paper's budget, an episode ends in one batch of eight."""
     nxt = batch.get("next")
     reward = nxt.get("reward")
     goals = int(nxt.get("goal_reached").sum())
@@ -63,6 +73,10 @@ def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float) 
         "event_fraction": float(nxt.get("event").float().mean()),
         "speed": float(nxt.get("velocity").norm(dim=-1).mean()),
     }
+    episode_end = nxt.get("done")
+    if EPISODE_RETURN in nxt.keys() and episode_end.any():
+        out[EPISODE_RETURN] = float(nxt.get(EPISODE_RETURN)[episode_end].mean())
+        out[EPISODE_LENGTH] = float(nxt.get(EPISODE_LENGTH)[episode_end].float().mean())
     if "option" in batch.keys():
         options = batch.get("option").flatten()
         for k in range(int(options.max()) + 1):
@@ -125,7 +139,7 @@ class Trainer:
 
     def __init__(self, run_dir: Path, env: SnakeEnv, controller: Controller, learners: dict[str, Learner],
                  budget: BudgetConfig, seed: int, curriculum_success: float | None = None, title: str = "",
-                 collector: CollectorConfig | None = None):
+                 collector: CollectorConfig | None = None, logger: LoggerConfig | None = None):
         self.run_dir = Path(run_dir)
         self.env = env
         self.controller = controller
@@ -139,8 +153,9 @@ class Trainer:
         self._divergences = env.divergence_count
         torch.manual_seed(seed)
         path = self.run_dir / CHECKPOINT
-        if path.exists():
-            self._restore(path)
+        saved_logger = self._restore(path) if path.exists() else None
+        self.curves = Curves(self.run_dir, self.title, logger or LoggerConfig(), self.state.history, self.state.frames,
+                             saved_logger)
         commit = git_commit()
         if commit not in self.state.commits:
             self.state.commits.append(commit)
@@ -148,7 +163,8 @@ class Trainer:
             self.state.machines.append(fingerprint())
 
     # ------------------------------------------------------------------ checkpoints
-    def _restore(self, path: Path) -> None:
+    def _restore(self, path: Path) -> dict | None:
+        """Restore the checkpoint at ``path``; returns the logger state it holds (None: none, or an older one)."""
         ckpt = load(path)
         try:
             for name, net in self.controller.networks.items():
@@ -157,6 +173,7 @@ class Trainer:
                 learner.load_state_dict(ckpt["learners"][name])
             torch.set_rng_state(ckpt["torch_rng"])
             self.state = RunState(**ckpt["state"])
+            return ckpt.get("logger")
         except CheckpointError:
             raise
         except (KeyError, TypeError, ValueError, RuntimeError) as err:
@@ -170,10 +187,15 @@ class Trainer:
             "torch_rng": torch.get_rng_state(),
             "state": self.state.__dict__,
             "controller": self.controller.name,
+            "logger": self.curves.state(),
         }
         save_atomic(ckpt, self.run_dir / CHECKPOINT)
-        write_curves(self.state.history, self.run_dir, self.title)
+        self.curves.draw(self.state.history)
         write_run_info(self.run_dir, self.seed, self.state)
+
+    def close(self) -> None:
+        """Close the logger (a W&B run ends here, so the next stage's can start)."""
+        self.curves.close()
 
     # ------------------------------------------------------------------ phases
     def phase_rows(self, name: str) -> list[dict]:
@@ -211,7 +233,7 @@ class Trainer:
                 row = self._iteration(name, batch, active)
                 record["frames"] += batch.numel()
                 bar.update(batch.numel())
-                bar.set_postfix(reward=f"{row['episode_reward']:.2f}", success=f"{row['success_rate']:.2f}",
+                bar.set_postfix(reward=f"{row['episode_reward']:.2f}", success=_rate(row["success_rate"]),
                                 level=self.state.level)
                 phase_rows = self.phase_rows(name)
                 record["value"] = phase_value(phase_rows)[0]
@@ -241,6 +263,7 @@ class Trainer:
         row.update(phase=phase, iteration=self.state.iteration, frames=self.state.frames, level=self.state.level,
                    divergences=self.env.divergence_count)
         self.state.history.append(row)
+        self.curves.add(self.state.history)
         self._curriculum(row)
         return row
 
