@@ -37,8 +37,8 @@ def c1(env_cfg):
 def trainer(run_dir: Path, env_cfg, logger: LoggerConfig | None = None, checkpoint_every: int = 1):
     ctl = c1(env_cfg)
     budget = BudgetConfig(num_envs=NUM_ENVS, frames_per_batch=FRAMES, checkpoint_every=checkpoint_every)
-    return Trainer(run_dir, make_env(env_cfg, NUM_ENVS, seed=0), ctl, {"C1": make_learner(ctl, "C1", PPO)}, budget,
-                   seed=3, logger=logger), ctl
+    return Trainer(run_dir, make_env(env_cfg, NUM_ENVS, seed=0, policy=ctl.policy), ctl,
+                   {"C1": make_learner(ctl, "C1", PPO)}, budget, seed=3, logger=logger), ctl
 
 
 def files(directory: Path) -> dict[str, bytes]:
@@ -48,7 +48,8 @@ def files(directory: Path) -> dict[str, bytes]:
 # ------------------------------------------------------------------------------------------- episode statistics
 def test_each_ended_episode_has_its_own_return_and_length(env_config):
     env_cfg = env_config("free", "env.episode_steps=8")  # two whole episodes per snake in a batch
-    collector = make_collector(None, make_env(env_cfg, NUM_ENVS, seed=0), c1(env_cfg).policy, FRAMES, FRAMES, 0)
+    policy = c1(env_cfg).policy
+    collector = make_collector(None, make_env(env_cfg, NUM_ENVS, seed=0, policy=policy), policy, FRAMES, FRAMES, 0)
     batch = next(iter(collector))
     collector.shutdown()
     nxt = batch["next"]
@@ -88,6 +89,20 @@ class Killed(Exception):
     pass
 
 
+def die_before_the_second_checkpoint(monkeypatch):
+    """From now on a Trainer writes its first checkpoint, then is killed where it would write the second; returns
+    the real ``Trainer.checkpoint``, to put back."""
+    save, saved = Trainer.checkpoint, []
+
+    def checkpoint(self):
+        if saved:
+            raise Killed
+        saved.append(save(self))
+
+    monkeypatch.setattr(Trainer, "checkpoint", checkpoint)
+    return save
+
+
 def test_a_resumed_stage_logs_every_batch_once(tmp_path, env_config, monkeypatch):
     """A stage killed after logging its second batch but before checkpointing it logs that batch again on the
     resume: its CSV logs and curves.csv end byte-identical to an uninterrupted stage's."""
@@ -95,14 +110,7 @@ def test_a_resumed_stage_logs_every_batch_once(tmp_path, env_config, monkeypatch
     whole, _ = trainer(tmp_path / "whole", env_cfg)
     whole.phase("pretrain", "C1", 3 * FRAMES)
 
-    save, saved = Trainer.checkpoint, []
-
-    def die_before_the_second_checkpoint(self):
-        if saved:
-            raise Killed
-        saved.append(save(self))
-
-    monkeypatch.setattr(Trainer, "checkpoint", die_before_the_second_checkpoint)
+    save = die_before_the_second_checkpoint(monkeypatch)
     cut_dir = tmp_path / "cut"
     first, _ = trainer(cut_dir, env_cfg)
     with pytest.raises(Killed):
@@ -149,14 +157,7 @@ def test_a_resumed_tensorboard_log_holds_every_batch_once(tmp_path, env_config, 
 
     env_cfg = env_config("free")
     tensorboard = LoggerConfig(name="tensorboard")
-    save, saved = Trainer.checkpoint, []
-
-    def die_before_the_second_checkpoint(self):
-        if saved:
-            raise Killed
-        saved.append(save(self))
-
-    monkeypatch.setattr(Trainer, "checkpoint", die_before_the_second_checkpoint)
+    save = die_before_the_second_checkpoint(monkeypatch)
     first, _ = trainer(tmp_path, env_cfg, tensorboard)
     with pytest.raises(Killed):
         first.phase("pretrain", "C1", 3 * FRAMES)

@@ -30,27 +30,14 @@ ROOT = Path(__file__).resolve().parent.parent.parent
 def worker(num_envs: int, threads: int, block: int, warmup: int) -> None:
     import mujoco
     import torch
-    from hydra import compose, initialize_config_dir
-
     from snakerl import make_env
-    from snakerl.config import to_object
     from snakerl.machine import fingerprint
-    from snakerl.robot.batch import BatchPhysics
+    from snakerl.robot.batch import BatchPhysics, record_physics_calls
 
     torch.set_num_threads(1)
-    with initialize_config_dir(version_base="1.3", config_dir=str(ROOT / "configs")):
-        cfg = to_object(compose(config_name="config", overrides=["env=train", f"env.num_threads={threads}",
-                                                                 "budget=paper"])).env
-    env = make_env(cfg, num_envs=num_envs, seed=0)
+    env = make_env("train", num_envs=num_envs, seed=0, overrides=[f"env.num_threads={threads}"])
     physics = BatchPhysics(env.snake, num_envs, threads)
-    calls = []
-    step = env.physics.step
-
-    def recording(torque):
-        calls.append((env.physics.state, env.physics.obstacles.copy(), torque))
-        return step(torque)
-
-    env.physics.step = recording
+    calls = record_physics_calls(env)
     action = torch.tensor([[0.5] * env.n + [0.5]] * num_envs)
     td = env.reset()
     done = 0

@@ -43,7 +43,7 @@ import torch
 import snakerl
 from snakerl import make_env
 from snakerl.machine import fingerprint
-from snakerl.robot.batch import BatchPhysics
+from snakerl.robot.batch import BatchPhysics, record_physics_calls
 from snakerl.config import Config
 
 TARGETS = {"ratio_env_to_raw": 0.9, "realtime_per_core": 200.0, "thread_scaling_2": 1.8, "train_to_env_ratio": 0.7,
@@ -61,14 +61,7 @@ def full_config(threads: int, scenario: str = "train", *overrides: str):
 def time_env(env, steps: int, cpu: list | None = None) -> tuple[float, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
     """Seconds for ``steps`` env steps, and the (start state, obstacles, torque) of each physics call; the
     process's CPU seconds are appended to ``cpu``."""
-    calls = []
-    step = env.physics.step
-
-    def recording(torque):
-        calls.append((env.physics.state, env.physics.obstacles.copy(), torque))  # step replaces state, no copy
-        return step(torque)
-
-    env.physics.step = recording
+    calls = record_physics_calls(env)
     td = env.reset()
     action = torch.tensor([[0.5] * env.n + [0.5]] * env.num_envs)
     start, start_cpu = time.perf_counter(), time.process_time()
@@ -99,14 +92,7 @@ def time_paired(env, physics: BatchPhysics, steps: int) -> tuple[np.ndarray, np.
     Pairing each env step with its raw twin a few milliseconds later makes the ratio robust to the load of other
     processes on a shared machine: a burst of load slows both members of a pair, and the median over pairs
     ignores the pairs it hit unevenly."""
-    calls = []
-    step = env.physics.step
-
-    def recording(torque):
-        calls.append((env.physics.state, env.physics.obstacles.copy(), torque))
-        return step(torque)
-
-    env.physics.step = recording
+    calls = record_physics_calls(env)
     td = env.reset()
     action = torch.tensor([[0.5] * env.n + [0.5]] * env.num_envs)
     env_t, raw_t = np.empty(steps), np.empty(steps)

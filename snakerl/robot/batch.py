@@ -118,3 +118,17 @@ class BatchPhysics:
         d.mocap_pos[:] = self.obstacles[index]
         mujoco.mj_kinematics(self.model, d)
         return d.xpos.copy()
+
+
+def record_physics_calls(env) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Make ``env.physics.step`` append each call's (start state, obstacles, torques) to the returned list, so that
+    a bench can replay the same calls on a fresh :class:`BatchPhysics`; ``del env.physics.step`` undoes it."""
+    calls: list = []
+    step = env.physics.step
+
+    def recording(torque, *args):
+        calls.append((env.physics.state, env.physics.obstacles.copy(), torque))  # step replaces state: no copy
+        return step(torque, *args)
+
+    env.physics.step = recording
+    return calls
