@@ -18,6 +18,7 @@ from hydra import compose
 from hydra.core.hydra_config import HydraConfig
 
 from snakerl.cli import entry
+from snakerl.training.checkpoint import write_text_atomic
 from snakerl.config import ConfigError, to_object
 from snakerl.evaluation.metrics import COLUMNS, METRICS
 from snakerl.evaluation.runner import PAPER_ROWS, evaluate_run
@@ -64,7 +65,7 @@ def main(cfg, raw):
         results[name] = evaluate_run(replace(cfg, out=str(out / name)), setting_env(overrides), Path(cfg.run_dir),
                                      PAPER_ROWS)
     text = fold(results, cfg.tests or cfg.budget.eval_tests, cfg.seed)
-    (out / "table.md").write_text(text)
+    write_text_atomic(text, out / "table.md")
     print(text, end="")
 
 

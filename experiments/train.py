@@ -27,8 +27,8 @@ def main(cfg, raw):
     if env_chosen():
         raise ConfigError("env=... is invalid for train.py: each stage runs in its role's scenario; allowed "
                           "scenarios.free=NAME, scenarios.train=NAME, scenarios.test=NAME (YAMLs under configs/env/)")
-    check(cfg)
     envs = scenario_envs(cfg)
+    check(cfg, envs)
     path = run_dir(cfg)
     log.info("run directory: %s (Hydra's config and this log: %s)", path.resolve(), hydra_dir())
     with claim(path, settings(raw, envs), force=cfg.resume == "force"):

@@ -6,6 +6,7 @@ import logging
 import time
 from pathlib import Path
 
+from snakerl.arenas import obstacle_count
 from snakerl.config import Config, ConfigError, EnvConfig
 from snakerl.controllers import spec_of
 from snakerl.training.stages import STAGES
@@ -18,12 +19,15 @@ def stage_names(cfg: Config) -> tuple[str, ...]:
     return PIPELINE if cfg.stage == "pipeline" else (cfg.stage,)
 
 
-def check(cfg: Config) -> None:
-    """Every name the run will look up (its stages, its controller), checked before anything is written."""
+def check(cfg: Config, envs: dict[str, EnvConfig]) -> None:
+    """Every name the run will look up (its stages, its controller, each role's obstacle layout), checked before
+    anything is written."""
     for name in stage_names(cfg):
         if name != "evaluate" and name not in STAGES:
             raise ConfigError(f"stage={cfg.stage!r} is invalid: allowed pipeline|evaluate|{'|'.join(STAGES)}")
     spec_of(cfg.controller)
+    for env_cfg in envs.values():
+        obstacle_count(env_cfg.obstacles)
 
 
 def run_stage(cfg: Config, envs: dict[str, EnvConfig], run_dir: Path) -> None:

@@ -20,7 +20,7 @@ class Registry(Generic[T]):
     def register(self, name: str, entry: T | None = None) -> Callable[[T], T] | T:
         def add(obj: T) -> T:
             if name in self._entries and self._entries[name] is not obj:
-                raise ValueError(f"{self.kind} {name!r} is registered already")
+                raise ConfigError(f"{self.kind}={name!r} is invalid: registered already; allowed a new name")
             self._entries[name] = obj
             return obj
 

@@ -129,3 +129,43 @@ def test_an_unknown_layout_names_the_registered_ones(env_config):
 
     with pytest.raises(ConfigError, match=r"env.obstacles.layout='maze' is invalid: allowed grid\|random_posts\|corridor"):
         make_env(env_config("train", "env.obstacles.layout=maze"))
+
+
+def test_a_controller_named_as_a_paper_row_gets_its_own_train_row():
+    import snakerl
+    from snakerl.evaluation.runner import ROWS, cases, row
+
+    assert ROWS["vanilla_ppo"].stage == "vanilla"
+    assert row("train_vanilla_ppo").stage == "train_vanilla_ppo"
+    assert cases(snakerl.compose([]))["train_vanilla_ppo"].kind == "vanilla_ppo"
+
+
+def test_a_plugin_run_builds_the_papers_controllers_from_their_own_yaml():
+    """With controller=<plugin>, the paper's rows of the same run dir are built from contact_aware.yaml, not from
+    the plugin's config (whose R2 settings are the schema's defaults)."""
+    import snakerl
+    from snakerl.config import ControllerConfig
+    from snakerl.controllers import as_controller
+
+    plugin = ControllerConfig(name="mlp_gaussian", _target_="mlp_gaussian.spec")
+    paper = as_controller(plugin, "contact_aware")
+    assert paper == snakerl.compose(["controller=contact_aware"]).controller and paper.r2_reflex_gain == -1.5
+    assert as_controller(paper, "ppoc_cpg").r2_reflex_gain == -1.5  # the paper's three share one config
+
+
+def test_evaluation_refuses_a_run_trained_with_a_retired_setting(tmp_path):
+    import json
+
+    import snakerl
+    from snakerl.config import ConfigError
+    from snakerl.evaluation.runner import check_trained_settings
+
+    cfg = snakerl.compose(["env=test"])
+    record = {"config": {"controller": {"mixing": {"w1": 0.5, "w2": 0.5, "mode": "linear"}}},
+              "resumes": [{"changed": {"controller.mixing.mode": ["linear", "residual"]}}]}
+    (tmp_path / "run.json").write_text(json.dumps(record))
+    with pytest.raises(ConfigError, match=r"controller\.mixing\.mode='residual', a setting retired from the core"):
+        check_trained_settings(cfg, cfg.env, tmp_path)
+    record["resumes"] = []
+    (tmp_path / "run.json").write_text(json.dumps(record))
+    check_trained_settings(cfg, cfg.env, tmp_path)  # linear: what today's code keeps

@@ -11,3 +11,4 @@ obstacles:
   count: 12
   min_gap: 0.08
   extent: [0.8, 0.8]
+  noise_std: 0.0        # the draw is random already; the grid's coordinate noise would eat into min_gap

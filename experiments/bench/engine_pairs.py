@@ -3,9 +3,9 @@
 ``run``: every controller (Table I's rows and its ablations) of every run under ``--run-dir`` on the seeded
 test tasks, under whatever mujoco this interpreter imports, as Table I's command evaluates them
 (``python experiments/evaluate.py run_dir=results/paper tests=100 seed=0 env.num_threads=2``); the per-test
-records (each jam reading's too) and R2's samples go to an .npz, nothing under ``--run-dir`` is written. With
-``--check``, the Table I metrics rebuilt from those records (as ``evaluate_run`` builds them) are compared
-key by key with a committed ``metrics.json``.
+records and R2's samples go to an .npz, nothing under ``--run-dir`` is written. With ``--check``, the Table I
+metrics rebuilt from those records (as ``evaluate_run`` builds them) are compared key by key with a committed
+``metrics.json`` (its ``readings.jam``, the jam readings retired from the core, aside).
 
 ``compare``: two such .npz files, B minus A per controller, the seeds' tasks pooled (the same tasks in both):
 each Table I column's paired difference with a 95% paired bootstrap interval (``paired_difference``: each
@@ -62,7 +62,7 @@ def flatten(per_run: dict) -> dict[str, np.ndarray]:
         for name, rec in records.items():
             for key in PER_TEST:
                 out[f"{run}/{name}/{key}"] = rec[key]
-            for reading, r in rec["readings"].items():
+            for reading, r in rec.get("readings", {}).items():  # records made before the jam readings retired
                 for key in PER_TEST:
                     if key in r:
                         out[f"{run}/{name}/readings/{reading}/{key}"] = r[key]
@@ -123,19 +123,19 @@ def differences(a, b, path: str = "") -> list[tuple[str, object, object]]:
 def run(args) -> None:
     import torch
 
-    from snakerl.evaluation.runner import CONTROLLERS, evaluate_one, run_dirs
+    from snakerl.evaluation.runner import ROWS, evaluate_one, row, run_dirs
     from snakerl.machine import fingerprint
 
     torch.set_num_threads(1)  # as snakerl.cli.entry sets it for experiments/evaluate.py
     cfg, env_cfg = configs(args.run_dir, args.tests, args.seed, args.threads)
     run_dir = Path(args.run_dir)
-    names = tuple(args.names or CONTROLLERS)
+    rows = {name: row(name) for name in args.names or ROWS}
     runs = [r for r in run_dirs(run_dir) if not args.runs or r.name in args.runs]
     start = time.perf_counter()
     per_run = {}
     for r in runs:
         key = str(r.relative_to(run_dir)) if r != run_dir else "."
-        per_run[key] = evaluate_one(cfg, env_cfg, r, args.tests, args.seed, names)
+        per_run[key] = evaluate_one(cfg, env_cfg, r, args.tests, args.seed, rows)
         print(f"{key}: {sorted(per_run[key])} ({time.perf_counter() - start:.0f} s)", flush=True)
     meta = {"machine": fingerprint(), "run_dir": args.run_dir, "tests": args.tests, "seed": args.seed,
             "threads": args.threads, "runs": list(per_run),
@@ -154,6 +154,9 @@ def check(per_run: dict, seed: int, committed_path: Path, report: str | None) ->
     from snakerl.evaluation.metrics import summarise
 
     committed = json.loads(committed_path.read_text())
+    for row in committed["controllers"].values():  # retired from the core: evaluation no longer replays them
+        for block in (row, *row.get("seeds", {}).values()):
+            block.get("readings", {}).pop("jam", None)
     mine = json.loads(json.dumps(table_metrics(per_run, seed)))
     keys = ("controllers", "paired", "r2_response", "r2_response_by_run")
     names = {n for recs in per_run.values() for n in recs}

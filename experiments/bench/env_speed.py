@@ -24,7 +24,7 @@ untrained, deterministic, test scenario; env construction included) over the rat
 with a fixed action for as many steps: the median over three evaluation/stepping pairs (``block_ratio``: best
 evaluation over best stepping).
 
-    python experiments/bench.py [--num-envs 1 8 32] [--steps 100] [--threads 1] [--train-batches 2]
+    python experiments/bench/env_speed.py [--num-envs 1 8 32] [--steps 100] [--threads 1] [--train-batches 2]
 """
 
 from __future__ import annotations
@@ -118,7 +118,7 @@ def time_training(threads: int, batches: int, repeats: int) -> dict:
     torch.manual_seed(0)
     controller = build_controller(cfg.controller, env_cfg)
     learner = make_learner(controller, "C1", cfg.algo.ppo)
-    env = make_env(env_cfg, num_envs=budget.num_envs, seed=0)
+    env = make_env(env_cfg, num_envs=budget.num_envs, seed=0, policy=controller.policy)
 
     shares = []  # per batch of a learning run: collecting time / (collecting + metrics + learning time)
 

@@ -1,10 +1,10 @@
 """Where MuJoCo's own time goes in a snake's physics step: MuJoCo's internal timers (``MjData.timer``) over
 the rollouts of a batch of snakes stepping the train scenario with a balanced open-loop CPG action.
 
-    python experiments/mujoco_timers.py [--num-envs 8] [--steps 100]
+    python experiments/bench/mujoco_timers.py [--num-envs 8] [--steps 100]
 
 Prints one line per timer with microseconds per ``mj_step`` and its share of the step, then one JSON object. It
-answers what the env cannot change: at 32 snakes the rollout is ~90% of an env step (``bench.py``), so
+answers what the env cannot change: at 32 snakes the rollout is ~90% of an env step (``env_speed.py``), so
 ``realtime_per_core`` is bounded by these figures.
 """
 

@@ -7,7 +7,7 @@ from learning (``learner.update``) and from start-up (building the collector, fo
 actors). The cases run ``--repeats`` rounds, each case keeping its best round (the machine may be shared).
 Prints one JSON object as its last line and writes it to ``--out``.
 
-    python experiments/bench_ray.py [--num-envs 8] [--frames-per-batch 2048] [--iterations 8] [--repeats 2]
+    python experiments/bench/ray_collection.py [--num-envs 8] [--frames-per-batch 2048] [--iterations 8] [--repeats 2]
                                     [--out results/bench/ray.json]
 """
 
@@ -42,7 +42,7 @@ def case(name: str, overrides: list[str], args) -> dict:
     torch.manual_seed(0)
     controller = build_controller(cfg.controller, cfg.env)
     learner = make_learner(controller, "C1", cfg.algo.ppo)
-    env = make_env(cfg.env, cfg.budget.num_envs, 0)
+    env = make_env(cfg.env, cfg.budget.num_envs, 0, policy=controller.policy)
     fpb = cfg.budget.frames_per_batch
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()

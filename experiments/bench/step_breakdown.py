@@ -1,9 +1,9 @@
 """Where an env step's time goes outside MuJoCo: wall-clock timers around each stage of ``SnakeEnv.step``
 (train scenario, balanced open-loop CPG action, 1 MuJoCo thread), per control step, for each batch size.
 
-    python experiments/step_breakdown.py [--num-envs 8 32] [--steps 200]
+    python experiments/bench/step_breakdown.py [--num-envs 8 32] [--steps 200]
 
-Stages: ``physics`` (``BatchPhysics.step``, what ``bench.py`` replays as raw physics), ``window`` (CPG and
+Stages: ``physics`` (``BatchPhysics.step``, what ``env_speed.py`` replays as raw physics), ``window`` (CPG and
 pneumatics), ``observe``, ``to_tensordict``, the rest of ``_step`` (task rules, reward, goal geometry),
 ``step_mdp`` and EnvBase's own wrapper. Also ``coupling_product_bit_mismatches``: of random CPG states, how many
 give other bits when the CPG's tridiagonal coupling product ``y @ coupling`` (torch, MKL) is written as two numpy
@@ -86,7 +86,7 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--draws", type=int, default=2000, help="random states for the coupling-product check")
     args = parser.parse_args(argv)
-    torch.set_num_threads(1)  # as the CLI and bench.py run the env: a second torch thread costs ~2 ms a window
+    torch.set_num_threads(1)  # as the CLI and env_speed.py run the env: a second torch thread costs ~2 ms a window
     result = {"ms_per_step": {str(n): breakdown(n, args.steps) for n in args.num_envs}, "steps": args.steps,
               "coupling_product_bit_mismatches": coupling_mismatches(args.draws), "draws": args.draws}
     print(json.dumps(result))

@@ -1,12 +1,12 @@
 """How much each of Table I's controllers touches the posts: the share of its running test steps with a contact on
 the head (the jam rule's precondition) and anywhere on the body, and its head speed.
 
-    python experiments/contact_exposure.py run_dir=results/paper tests=50 seed=8200 env.num_threads=1 out=DIR
+    python experiments/diagnostics/contact_exposure.py run_dir=results/paper tests=50 seed=8200 env.num_threads=1 out=DIR
 
 A jam needs a head contact, so a controller whose head meets the posts more often can jam more whatever it does
 at a contact. Each of the paper's three rows (obstacle-aware pair, obstacle-free C1, vanilla PPO) of every run
 under ``run_dir`` meets the same ``tests`` seeded test tasks, acting deterministically as in evaluation; the
-counts are over steps of tests still running under the default jam reading. Writes ``contact_exposure.json``
+counts are over steps of tests still running. Writes ``contact_exposure.json``
 and ``contact_exposure.md`` to ``out``.
 """
 

@@ -1,6 +1,6 @@
 """Algorithm 1's V^i measured on fixed seeded tasks instead of the training batches' rewards.
 
-    python experiments/phase_values.py run_dir=results/paper tests=32 seed=8300 env.num_threads=1
+    python experiments/diagnostics/phase_values.py run_dir=results/paper tests=32 seed=8300 env.num_threads=1
 
 During fictitious play V^i is the mean reward of a phase's last 3 training batches: a still-learning stochastic
 pair, collectors restarted at different points of the episode cycle, a standard error about the size of

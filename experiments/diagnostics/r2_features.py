@@ -1,7 +1,7 @@
 """What R2 responds to: each link's tonic input u2 - 0.5 on triggered steps, fitted by least squares to the
 signals R2 reads.
 
-    python experiments/r2_features.py run_dir=results/paper tests=50 seed=8200 env.num_threads=1
+    python experiments/diagnostics/r2_features.py run_dir=results/paper tests=50 seed=8200 env.num_threads=1
 
 The issue's reading of "R2 reacts to contact" is the head link's u2 split by the sign of the head's f1. A
 regulator can also steer by other signals: the side of the nearest post before any contact, a contact on

@@ -1,7 +1,7 @@
 """How big each term of the shared reward is where the pair runs: R_att, R_rep and R_goal per step, overall and
 on the steps with a contact on the body.
 
-    python experiments/reward_terms.py run_dir=results/paper/seed0 tests=32 seed=123 budget.eval_max_steps=400 env.num_threads=1 out=DIR
+    python experiments/diagnostics/reward_terms.py run_dir=results/paper/seed0 tests=32 seed=123 budget.eval_max_steps=400 env.num_threads=1 out=DIR
 
 The obstacle-aware controller of ``run_dir`` (acting on its means, as in evaluation) drives ``tests`` snakes for
 ``budget.eval_max_steps`` steps of the training scenario (tasks follow one another, as in training). The

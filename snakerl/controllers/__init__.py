@@ -197,11 +197,19 @@ CONTROLLERS.register("vanilla_ppo", ControllerSpec(
     files={"vanilla_actor": "vanilla.pt", "vanilla_critic": "vanilla.pt"}))
 
 
+PAPER_CONTROLLERS = ("contact_aware", "ppoc_cpg", "vanilla_ppo")  # their YAMLs share one set of settings
+
+
 def as_controller(cfg: ControllerConfig, name: str) -> ControllerConfig:
-    """``cfg`` with another registered controller's name (the paper's stages build all three from one config)."""
-    return replace(cfg, name=name, _target_=None)
+    """The settings of controller ``name`` for a run configured with ``cfg``: the paper's three share theirs (its
+    stages build all three from one config); from a plugin's config, a paper controller gets its own YAML."""
+    if cfg.name in PAPER_CONTROLLERS or name not in PAPER_CONTROLLERS:
+        return replace(cfg, name=name, _target_=None)
+    from snakerl import compose
+
+    return compose([f"controller={name}"]).controller
 
 
 __all__ = ["CONTROLLERS", "C1ArrivalValue", "Controller", "ControllerSpec", "Deterministic", "NeutralR2",
-           "OptionCriticC1", "Player", "TonicMixer", "as_controller", "build_controller", "hold_r2_neutral",
+           "OptionCriticC1", "PAPER_CONTROLLERS", "Player", "TonicMixer", "as_controller", "build_controller", "hold_r2_neutral",
            "load_networks", "save_networks", "spec_of"]

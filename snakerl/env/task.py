@@ -82,7 +82,7 @@ class TaskState:
 
 
 def gait_window_steps(cfg: EnvConfig) -> int:
-    """Control steps over which ``gait_mean`` averages the goal-direction velocity: jam_time + starvation_time."""
+    """Control steps over which the jam rule averages the goal-direction velocity: jam_time + starvation_time."""
     return max(1, round((cfg.jam.jam_time + cfg.jam.starvation_time) / cfg.control_dt))
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from snakerl.arenas import field_name
+from snakerl.training.checkpoint import write_text_atomic
 
 PAPER_TABLE_I = {  # the paper's Table I, for comparison only
     "obstacle_aware_ppoc_cpg": {"jam_ratio": 0.165, "avg_linear_velocity": 0.139, "success_rate": 0.91,
@@ -203,4 +204,4 @@ def write_table(metrics: dict, path: Path, paper: bool) -> None:
         v, t = m["readings"]["velocity"], m["readings"]["time_per_goal"]
         lines.append(f"| {name} | {_cell(v['head_path'])} / {_cell(v['com_path'])} | "
                      f"{_cell(t['successes'])} / {_cell(t['total_over_goals'])} |")
-    path.write_text("\n".join(lines) + "\n")
+    write_text_atomic("\n".join(lines) + "\n", path)

@@ -38,7 +38,7 @@ from snakerl.machine import fingerprint
 from snakerl.controllers import CONTROLLERS as REGISTERED
 from snakerl.controllers import as_controller, build_controller, hold_r2_neutral, load_networks, spec_of
 from snakerl.training.checkpoint import write_text_atomic
-from snakerl.training.rundir import recorded_settings
+from snakerl.training.rundir import RETIRED, recorded_settings, schema_defaults, schema_key
 
 log = logging.getLogger(__name__)
 
@@ -80,18 +80,20 @@ PAIRED = {
 
 
 def row(name: str) -> Case:
-    """Row ``name``: one of ``ROWS``, or a registered controller trained alone (``train_<name>/``)."""
+    """Row ``name``: one of ``ROWS``, or a registered controller trained alone (``train_<name>/``), named after
+    the controller (``train_<name>`` where that name is one of ``ROWS``, as ``vanilla_ppo`` is)."""
     if name in ROWS:
         return ROWS[name]
-    if name in REGISTERED:
-        return Case(name, f"train_{name}")
+    kind = name[len("train_"):] if name.startswith("train_") and name[len("train_"):] in ROWS else name
+    if kind in REGISTERED:
+        return Case(kind, f"train_{kind}")
     raise ConfigError(f"row={name!r} is invalid: allowed {'|'.join([*ROWS, *REGISTERED])}")
 
 
 def cases(cfg: Config) -> dict[str, Case]:
     """The paper's rows, then one row per registered controller trained alone by ``stage=train``."""
     spec_of(cfg.controller)  # registers a plugin controller the command line names
-    return {name: row(name) for name in [*ROWS, *(n for n in REGISTERED if n not in ROWS)]}
+    return {name: row(name) for name in [*ROWS, *(f"train_{n}" if n in ROWS else n for n in REGISTERED)]}
 
 
 FAILURE_TIMEOUT = 3
@@ -214,6 +216,12 @@ def check_trained_settings(cfg: Config, env_cfg: EnvConfig, run: Path) -> None:
     recorded = recorded_settings(run)
     if recorded is None:
         return
+    for key, value in recorded.items():
+        kept = RETIRED.get(schema_key(key), value)
+        if value != kept:
+            raise ConfigError(f"run_dir={str(run)!r} is invalid: it was trained with {key}={value!r}, a setting "
+                              f"retired from the core; allowed runs trained with {kept!r} (its code is at 26971f1: "
+                              "docs/research_log.md, Retired from the core)")
     checks = {f"controller.mixing.{key}": (f"controller.mixing.{key}", default, getattr(cfg.controller.mixing, key))
               for key, default in asdict(MixingConfig()).items()}  # field: (recorded key, default, asked)
     checks["env.event.detection_distance"] = ("env.train.event.detection_distance", EventConfig().detection_distance,
@@ -326,12 +334,10 @@ def mean_over_runs(rows: dict[str, dict], names: list[str] | None = None) -> dic
 
 
 def _mean_readings(readings: list[dict]) -> dict:
-    """The ``readings`` blocks of several runs: numbers averaged, failure counts summed."""
+    """The ``readings`` blocks of several runs, averaged."""
     first = readings[0]
     if isinstance(first, dict):
         return {k: _mean_readings([r[k] for r in readings]) for k in first}
-    if isinstance(first, int) and not isinstance(first, bool):
-        return int(sum(readings))
     return nan_mean(readings)
 
 
@@ -343,7 +349,6 @@ def stage_policy(stage_dir: Path, env_cfg: EnvConfig | None = None):
     run directory is imported."""
     from snakerl import compose
     from snakerl.controllers import Deterministic
-    from snakerl.training.rundir import schema_defaults
 
     stage_dir = Path(stage_dir)
     name = next((n for n, c in ROWS.items() if c.stage == stage_dir.name), None)
@@ -356,10 +361,16 @@ def stage_policy(stage_dir: Path, env_cfg: EnvConfig | None = None):
     known = schema_defaults()
     overrides = [f"{key}={_override_value(value)}" for key, value in recorded.items()
                  if key.startswith("controller.") and key in known and not key.startswith("controller._target_")]
+    overrides += [f"++{key}={_override_value(value)}" for key, value in recorded.items()
+                  if key.startswith("controller.params.")]  # a plugin's own settings
     cfg = compose(overrides + [f"env.{key[len('env.test.'):]}={_override_value(value)}" for key, value in
                                recorded.items() if key.startswith("env.test.") and f"env.{key[9:]}" in known
                                and key != "env.test.scenario"] + ["env=test"])
     env_cfg = env_cfg or cfg.env
+    if name not in ROWS and name not in REGISTERED:
+        raise ConfigError(f"stage_dir={str(stage_dir)!r} is invalid: its controller {name!r} is not registered; "
+                          "allowed a registered controller (import its module and register its spec in "
+                          "snakerl.controllers.CONTROLLERS first: nothing a run directory records is imported)")
     case = row(name)
     env_cfg = case_env(name, env_cfg)
     controller_cfg = as_controller(cfg.controller, case.kind)

@@ -22,6 +22,8 @@ from torch import nn
 from snakerl.config import ConfigError
 
 TEMP_SUFFIX = ".tmp"
+UMASK = os.umask(0o022)  # read once (os.umask can only be read by setting it), before any thread writes files
+os.umask(UMASK)
 # what tempfile.mkstemp names our temporary files: ".<target name>.<8 random characters>.tmp"
 TEMP_NAME = re.compile(r"\..+\.[a-z0-9_]{8}" + re.escape(TEMP_SUFFIX))
 
@@ -39,7 +41,7 @@ def _write_atomic(path: Path, write: Callable[[Any], None], mode: str) -> None:
             write(f)
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; the file gets what open() would have given it
+        os.chmod(tmp, 0o666 & ~UMASK)  # mkstemp makes 0600; the file gets what open() would have given it
         os.replace(tmp, path)  # replaces a planted link itself, never writes through it
     except BaseException:
         if os.path.exists(tmp):
@@ -53,12 +55,6 @@ def save_atomic(obj, path: Path) -> None:
 
 def write_text_atomic(text: str, path: Path) -> None:
     _write_atomic(path, lambda f: f.write(text), "w")
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def remove_stale_temps(directory: Path) -> list[Path]:

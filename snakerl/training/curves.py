@@ -15,6 +15,7 @@ env steps, a resume being bit-identical).
 from __future__ import annotations
 
 import csv
+import os
 import io
 import math
 from pathlib import Path
@@ -53,7 +54,8 @@ class Curves:
             # of its phase, an option's usage with the first batch that chose it. Only then is the file rewritten.
             self._rewrite_csv(history)
         else:
-            with open(self.out_dir / CURVES_CSV, "a", newline="") as f:
+            fd = os.open(self.out_dir / CURVES_CSV, os.O_WRONLY | os.O_APPEND | os.O_NOFOLLOW)  # never through a link
+            with os.fdopen(fd, "a", newline="") as f:
                 csv.DictWriter(f, fieldnames=self.columns).writerow(row)
         if self.logger is not None:
             self.logger.log_metrics(scalars(row), step=int(row["frames"]))

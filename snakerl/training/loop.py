@@ -203,11 +203,12 @@ class Trainer:
         return [r for r in self.state.history if r["phase"] == name]
 
     def phase(self, name: str, learner: str | None, max_frames: int,
-              stop: Callable[[list[dict]], bool] | None = None, policy=None,
+              stop: Callable[[list[dict]], bool] | None = None,
               on_end: Callable[[], None] | None = None) -> dict:
         """Run (or finish, after a resume) phase ``name``; returns its record {"frames", "done", "value"}.
 
-        ``learner`` names the player that learns (None: every player frozen). ``policy`` is what the collector runs (default: the controller's policy).
+        ``learner`` names the player that learns (None: every player frozen); the collector runs the controller's
+        policy.
         ``on_end`` runs when the phase ends in this call, before the checkpoint that records its end: never for
         a phase a resume finds finished, whose networks are long gone from the controller."""
         record = self.state.phases.setdefault(name, {"frames": 0, "done": False, "value": math.nan})
@@ -227,7 +228,7 @@ class Trainer:
             self.env.set_level(self.state.level)
             self._clock = time.monotonic()
             collector = make_collector(self.collector, self.env,
-                                       self.controller.policy if policy is None else policy, fpb, iters * fpb,
+                                       self.controller.policy, fpb, iters * fpb,
                                        segment_seed)
             for batch in collector:
                 row = self._iteration(name, batch, active)
