@@ -66,8 +66,10 @@ def with_episode_stats(env) -> TransformedEnv:
     """``env`` with torchrl's RewardSum and StepCounter: every step carries its episode's return and length so far,
     so the step that ends an episode holds the episode's own return. Neither transform draws a random number or
     changes another key (StepCounter without ``max_steps`` only counts), so the learners see the same data."""
+    # auto_unwrap: an env that has the policy's primer gets one flat chain (the primer cloned, then these), as
+    # torchrl 0.15 does by default; said here so that its warning, and a change of its default, do not apply
     return TransformedEnv(env, Compose(RewardSum(in_keys=["reward"], out_keys=[EPISODE_RETURN]),
-                                       StepCounter(step_count_key=EPISODE_LENGTH)))
+                                       StepCounter(step_count_key=EPISODE_LENGTH)), auto_unwrap=True)
 
 
 def make_collector(cfg: CollectorConfig | None, env, policy, frames_per_batch: int, total_frames: int,
