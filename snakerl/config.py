@@ -199,11 +199,14 @@ class RewardConfig:
     k_att: float = 1.0
     k_rep: float = 1.0e-6
     rho_0: float = 0.06
+    terms: dict[str, float] = field(default_factory=dict)  # registered extra terms (snakerl.env.reward) -> weight
 
     def __post_init__(self) -> None:
         for name in ("w_goal", "w_att", "w_rep", "k_att", "k_rep"):
             _non_negative(f"env.reward.{name}", getattr(self, name))
         _positive("env.reward.rho_0", self.rho_0)
+        for name, weight in self.terms.items():
+            _check(_finite(weight), f"env.reward.terms.{name}", "a finite weight", weight)
 
 
 @dataclass

@@ -169,3 +169,46 @@ def test_evaluation_refuses_a_run_trained_with_a_retired_setting(tmp_path):
     record["resumes"] = []
     (tmp_path / "run.json").write_text(json.dumps(record))
     check_trained_settings(cfg, cfg.env, tmp_path)  # linear: what today's code keeps
+
+
+# ------------------------------------------------------------------------------------------------- reward terms
+def tonic_effort(inputs) -> np.ndarray:
+    """A reward term a user might register: minus the squared distance of the tonic inputs from the balanced gait."""
+    return -((inputs.tonic_input - 0.5) ** 2).sum(axis=1)
+
+
+def test_a_registered_reward_term_joins_the_reward_and_leaves_table_i_s_networks_acting_as_before(env_config):
+    """A term registered by name and weighted in the config: the env reports it as r_<name> and adds weight x term
+    to the reward; the committed obstacle-aware pair loads and moves exactly as without it."""
+    from torchrl.envs.utils import check_env_specs
+
+    import snakerl
+    from snakerl.env.reward import REWARD_TERMS
+    from snakerl.evaluation.runner import run_tests
+
+    if "tonic_effort" not in REWARD_TERMS:
+        REWARD_TERMS.register("tonic_effort", tonic_effort)
+    plain = env_config("test", "env.num_threads=1")
+    weighted = env_config("test", "env.num_threads=1", "++env.reward.terms.tonic_effort=0.5")
+    assert weighted.reward.terms == {"tonic_effort": 0.5}
+    policy = snakerl.load_controller(ROOT / "results" / "paper" / "seed0" / "fictitious_play")
+    check_env_specs(snakerl.make_env(weighted, num_envs=2, policy=policy), seed=0)
+    a, b = (run_tests(cfg, policy, 4, 60, seed=0) for cfg in (plain, weighted))
+    for key in ("success", "failure", "duration_s", "head_path_m", "com_path_m", "jam_time_s"):
+        np.testing.assert_array_equal(a[key], b[key])
+    assert (b["reward"] < a["reward"]).all()  # the term is <= 0 and was paid on every running step
+
+    env = snakerl.make_env(weighted, num_envs=2, seed=0, policy=policy)
+    td = env.step(policy(env.reset()))["next"]
+    expected = -((td["tonic_input"].double() - 0.5) ** 2).sum(-1, keepdim=True)
+    np.testing.assert_allclose(td["r_tonic_effort"].numpy(), expected.numpy(), rtol=1e-6)
+    np.testing.assert_allclose(td["reward"].numpy(), (td["r_goal"] + td["r_att"] + td["r_rep"]
+                                                       + 0.5 * td["r_tonic_effort"]).numpy(), rtol=1e-5, atol=1e-7)
+
+
+def test_an_unregistered_reward_term_is_refused_naming_the_field(env_config):
+    from snakerl import make_env
+    from snakerl.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"env.reward.terms='nowhere' is invalid"):
+        make_env(env_config("train", "++env.reward.terms.nowhere=1.0"))

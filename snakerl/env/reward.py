@@ -2,17 +2,41 @@
 
 R = w_goal R_goal + w_att R_att + w_rep R_rep, with R_att = v . F_att, R_rep = v . F_rep (FIRAS) and
 R_goal = cos(theta_g) sum_k 1/l_k 1(rho_g < l_k) over the accepting radii up to the current level.
-The obstacle distance rho_i is measured from the head to the cylinder's surface, so the field grows as the
+Further terms register in ``REWARD_TERMS`` (a function of :class:`RewardInputs`, per snake) and join the sum with
+the weight ``env.reward.terms.<name>`` gives; the env reports each as ``r_<name>``. The obstacle distance rho_i is
+measured from the head to the cylinder's surface, so the field grows as the
 head nears contact instead of at the cylinder's axis.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 MIN_RHO = 0.005  # m: the FIRAS field is capped at this surface distance so contact gives a finite cost
 
 from snakerl.config import RewardConfig
+from snakerl.registry import Registry
+
+
+@dataclass(frozen=True)
+class RewardInputs:
+    """What a reward term may read at the end of a control step, one row per snake (numpy, float64)."""
+
+    position: np.ndarray  # [N, 2] head
+    velocity: np.ndarray  # [N, 2] centre of mass, over the control window
+    goal: np.ndarray  # [N, 2]
+    obstacles: np.ndarray  # [N, posts, 2] centres
+    rho: np.ndarray  # [N] head-goal distance
+    theta: np.ndarray  # [N] goal bearing in the head frame
+    reached: np.ndarray  # [N] bool
+    tonic_input: np.ndarray  # [N, n] the CPG's tonic inputs u_e held this step
+    touch: np.ndarray  # [N, 4 (n + 1)] the touch sensors, window means
+
+
+REWARD_TERMS: Registry[Callable[[RewardInputs], np.ndarray]] = Registry("env.reward.terms")
 
 
 def attractive_force(p: np.ndarray, goal: np.ndarray, k_att: float) -> np.ndarray:

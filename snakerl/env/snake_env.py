@@ -94,6 +94,7 @@ class SnakeEnv(EnvBase):
         self.cpg = MatsuokaCPG(cfg.cpg, self.n)
         self.pneumatics = Pneumatics(cfg.robot.pneumatics, cfg.physics_dt)
         self.radii = np.asarray(cfg.goal.accept_radii, dtype=np.float64)
+        self.reward_terms = {name: (apf.REWARD_TERMS[name], weight) for name, weight in cfg.reward.terms.items()}
         self.divergence_count = 0
         self._make_specs()
         self._set_seed(seed)
@@ -114,6 +115,7 @@ class SnakeEnv(EnvBase):
                       "velocity": 2, "goal_velocity": 1, "goal_position": 2, "tonic_input": n, "kf": 1, "r_goal": 1,
                       "r_att": 1, "r_rep": 1})
         spec = {k: Unbounded(shape=(*b, sizes[k]), dtype=DTYPE) for k in VECTOR_KEYS}
+        spec.update({f"r_{name}": Unbounded(shape=(*b, 1), dtype=DTYPE) for name in self.reward_terms})
         spec.update({k: Binary(n=1, shape=(*b, 1), dtype=torch.bool) for k in FLAG_KEYS})
         spec["failure"] = Categorical(3, shape=(*b, 1), dtype=torch.int64)
         self.observation_spec = Composite(spec, shape=b)
@@ -217,6 +219,7 @@ class SnakeEnv(EnvBase):
         out.update(self._flags(no, no, np.zeros(N, dtype=np.int64), no))
         out["is_init"] = mask
         out.update({"r_goal": zeros, "r_att": zeros, "r_rep": zeros,
+                    **{f"r_{name}": zeros for name in self.reward_terms},
                     "tonic_input": np.full((self.num_envs, self.n), 0.5),
                     "kf": np.full((self.num_envs, 1), self.cfg.cpg.kf_max)})
         done = torch.zeros(self.num_envs, 1, dtype=torch.bool)
@@ -271,6 +274,13 @@ class SnakeEnv(EnvBase):
         total, r_goal, r_att, r_rep = apf.apf_reward(self.cfg.reward, self.position, velocity, self.task.goal,
                                                      self.obstacles, self.cfg.obstacles.radius, rho, theta,
                                                      self.radii, level, reached)
+        extra = {}
+        if self.reward_terms:
+            inputs = apf.RewardInputs(self.position, velocity, self.task.goal, self.obstacles, rho, theta, reached, u_e,
+                                      touch)
+            for name, (term, weight) in self.reward_terms.items():
+                extra[f"r_{name}"] = term(inputs)
+                total = total + weight * extra[f"r_{name}"]
         to_goal = (self.task.goal - self.position) / np.maximum(rho, 1e-9)[:, None]
         head_contact = touch[:, :4].sum(axis=1) > 0
         goal_velocity = (velocity * to_goal).sum(1)
@@ -290,7 +300,7 @@ class SnakeEnv(EnvBase):
         out["velocity"], out["goal_velocity"], out["head_contact"] = velocity, goal_velocity, head_contact
         out.update(self._flags(jammed, reached, failure, diverged))
         out["is_init"] = diverged
-        out.update({"r_goal": r_goal, "r_att": r_att, "r_rep": r_rep, "tonic_input": u_e, "kf": kf})
+        out.update({"r_goal": r_goal, "r_att": r_att, "r_rep": r_rep, **extra, "tonic_input": u_e, "kf": kf})
         out["reward"] = total
         done = torch.from_numpy(truncated).unsqueeze(-1)
         return self._to_tensordict(out, done=done, terminated=torch.zeros_like(done), truncated=done.clone())
