@@ -23,11 +23,11 @@ from hydra.errors import HydraException
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
+from snakerl import CONFIG_DIR
 from snakerl.config import Config, ConfigError, to_object
 from snakerl.training.checkpoint import write_text_atomic
 from snakerl.training.loop import RunStopped
 
-CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "configs")
 
 
 def entry(task: Callable[[Config, DictConfig], object]) -> Callable[[], object]:

@@ -32,7 +32,6 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent.parent
-CONFIG_DIR = str(ROOT / "configs")
 BOOTSTRAP_SEED = 0
 # What pins the CPU kernels to those of the machine that made results/paper (an AMD EPYC without AVX-512:
 # torch AVX2, numpy X86_V3); on an AVX-512 machine, unset, torch's AVX-512 elementwise kernels change the last
@@ -42,15 +41,10 @@ KERNEL_ENV = ("ATEN_CPU_CAPABILITY", "NPY_DISABLE_CPU_FEATURES", "MKL_ENABLE_INS
 
 def configs(run_dir: str, tests: int, seed: int, threads: int):
     """The Config and test-scenario EnvConfig that experiments/evaluate.py builds from its command line."""
-    from hydra import compose, initialize_config_dir
+    import snakerl
 
-    from snakerl.config import to_object
-
-    with initialize_config_dir(version_base="1.3", config_dir=CONFIG_DIR):
-        cfg = to_object(compose(config_name="config", overrides=[
-            f"run_dir={run_dir}", f"tests={tests}", f"seed={seed}", f"env.num_threads={threads}"]))
-        env_cfg = to_object(compose(config_name="config", overrides=["env=test", f"env.num_threads={threads}"])).env
-    return cfg, env_cfg
+    cfg = snakerl.compose([f"run_dir={run_dir}", f"tests={tests}", f"seed={seed}", f"env.num_threads={threads}"])
+    return cfg, snakerl.compose(["env=test", f"env.num_threads={threads}"]).env
 
 
 def flatten(per_run: dict) -> dict[str, np.ndarray]:
