@@ -31,7 +31,6 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent.parent
 BOOTSTRAP_SEED = 0
 # What pins the CPU kernels to those of the machine that made results/paper (an AMD EPYC without AVX-512:
 # torch AVX2, numpy X86_V3); on an AVX-512 machine, unset, torch's AVX-512 elementwise kernels change the last
