@@ -249,8 +249,11 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     event: EventConfig = field(default_factory=EventConfig)
     jam: JamConfig = field(default_factory=JamConfig)
+    sensors: dict[str, Optional[str]] = field(default_factory=dict)  # name -> null (snakerl.robot.sensors) or a path
 
     def __post_init__(self) -> None:
+        for name in self.sensors:
+            _check(name.isidentifier(), "env.sensors", "sensor names (letters, digits, _)", name)
         _check(isinstance(self.scenario, str) and self.scenario.isidentifier(), "env.scenario",
                "the scenario's name (letters, digits, _)", self.scenario)
         _check(self.actuation in ACTUATIONS, "env.actuation", "|".join(ACTUATIONS), self.actuation)

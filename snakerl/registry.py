@@ -11,10 +11,12 @@ T = TypeVar("T")
 
 
 class Registry(Generic[T]):
-    """name -> entry, filled by ``register`` (a decorator, or a call with the entry)."""
+    """name -> entry, filled by ``register`` (a decorator, or a call with the entry), or by ``lookup`` from an
+    importable ``_target_`` outside the package (an entry of ``entry_type``, or a function returning one)."""
 
-    def __init__(self, kind: str):
+    def __init__(self, kind: str, entry_type: type | None = None):
         self.kind = kind
+        self.entry_type = entry_type
         self._entries: dict[str, T] = {}
 
     def register(self, name: str, entry: T | None = None) -> Callable[[T], T] | T:
@@ -25,6 +27,28 @@ class Registry(Generic[T]):
             return obj
 
         return add if entry is None else add(entry)
+
+    def lookup(self, name: str, target: str | None, field: str) -> T:
+        """The entry ``name``; a ``target`` not yet registered is imported (``field`` names it in errors) first."""
+        if target and name not in self._entries:
+            self.register(name, self._resolve(target, field))
+        return self[name]
+
+    def _resolve(self, target: str, field: str) -> T:
+        from hydra.utils import get_object
+
+        kind = self.entry_type.__name__
+        try:
+            obj = get_object(target)
+            entry = obj if isinstance(obj, self.entry_type) else obj()
+        except Exception as err:  # an import error, a missing name or a failing factory: the user's module
+            reason = (str(err).strip().splitlines() or [""])[0].rstrip(":")
+            raise ConfigError(f"{field}={target!r} is invalid ({type(err).__name__}: {reason}); allowed an importable "
+                              f"path to a {kind} or a function returning one") from None
+        if not isinstance(entry, self.entry_type):
+            raise ConfigError(f"{field}={target!r} is invalid: it gave a {type(entry).__name__}; allowed a {kind} or a "
+                              "function returning one")
+        return entry
 
     def __getitem__(self, name: str) -> T:
         if name not in self._entries:

@@ -212,3 +212,47 @@ def test_an_unregistered_reward_term_is_refused_naming_the_field(env_config):
 
     with pytest.raises(ConfigError, match=r"env.reward.terms='nowhere' is invalid"):
         make_env(env_config("train", "++env.reward.terms.nowhere=1.0"))
+
+
+
+# ------------------------------------------------------------------------------------------------------ sensors
+def test_a_sensor_outside_the_package_is_observed_and_leaves_table_i_s_networks_acting_as_before(monkeypatch):
+    """tests/plugins/tail_velocity.py, named only by its path in a scenario YAML: the env emits it (with the built-in
+    head IMU beside it) under its name and spec; the committed obstacle-aware pair loads and moves exactly as
+    without them, and the sensors read what they measure."""
+    from torchrl.envs.utils import check_env_specs
+
+    import snakerl
+    from snakerl.evaluation.runner import run_tests
+
+    monkeypatch.syspath_prepend(str(PLUGINS))
+    plain = snakerl.compose(["env=test", "env.num_threads=1"]).env
+    sensed = snakerl.compose([f"hydra.searchpath=[file://{PLUGINS / 'conf'}]", "env=test_tail_velocity",
+                              "env.num_threads=1", "++env.sensors.imu=null"]).env
+    assert sensed.sensors == {"tail_velocity": "tail_velocity.sensor", "imu": None}
+    policy = snakerl.load_controller(ROOT / "results" / "paper" / "seed0" / "fictitious_play")
+    env = snakerl.make_env(sensed, num_envs=2, seed=0, policy=policy)
+    check_env_specs(env, seed=0)
+    assert env.observation_spec["tail_velocity"].shape[-1] == 3 and env.observation_spec["imu"].shape[-1] == 6
+    a, b = (run_tests(cfg, policy, 4, 60, seed=0) for cfg in (plain, sensed))
+    for key in ("success", "failure", "duration_s", "head_path_m", "com_path_m", "jam_time_s", "reward"):
+        np.testing.assert_array_equal(a[key], b[key])
+
+    rollout = env.rollout(20, policy)
+    gravity = rollout["next", "imu"][..., 5]  # the accelerometer's z in the head frame: the ground holds the head up
+    assert ((gravity > 8.0) & (gravity < 11.6)).float().mean() > 0.9
+    np.testing.assert_array_equal(rollout["tail_velocity"][:, 0].numpy(), 0.0)  # zeros at the reset, then motion
+    assert rollout["next", "tail_velocity"].abs().max() > 1e-3
+
+
+def test_a_sensor_whose_scale_does_not_match_its_values_is_refused(env_config):
+    from snakerl import make_env
+    from snakerl.config import ConfigError
+    from snakerl.robot.sensors import SENSORS, Sensor
+
+    if "short_scale" not in SENSORS:
+        SENSORS.register("short_scale", Sensor(add=SENSORS["imu"].add, scale=lambda cfg: [1.0]))
+    with pytest.raises(ConfigError, match=r"env.sensors.short_scale is invalid: its MuJoCo sensors give 6 values"):
+        make_env(env_config("train", "++env.sensors.short_scale=null"))
+    with pytest.raises(ConfigError, match=r"env.sensors='nowhere' is invalid: allowed imu"):
+        make_env(env_config("train", "++env.sensors.nowhere=null"))

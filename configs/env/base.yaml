@@ -89,6 +89,9 @@ reward:                 # R = w_goal R_goal + w_att R_att + w_rep R_rep. ASSUMPT
   k_rep: 1.0e-6
   rho_0: 0.06           # m from the cylinder surface
 
+sensors: {}            # extra observations beyond the paper's, by name: {imu: null} (snakerl.robot.sensors) or
+                       # {name: importable.path} for a Sensor outside the package; no trained policy reads them
+
 event:
   detection_distance: 0.08   # D, m from the head to the nearest cylinder surface. ASSUMPTION
 

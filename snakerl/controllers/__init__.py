@@ -76,30 +76,12 @@ class ControllerSpec:
         raise ConfigError(f"player={name!r} is invalid: allowed {'|'.join(p.name for p in self.players)}")
 
 
-CONTROLLERS: Registry[ControllerSpec] = Registry("controller")
+CONTROLLERS: Registry[ControllerSpec] = Registry("controller", ControllerSpec)
 
 
 def spec_of(cfg: ControllerConfig) -> ControllerSpec:
     """The spec of ``cfg.name``; a ``_target_`` not yet registered is imported and registered first."""
-    if cfg._target_ and cfg.name not in CONTROLLERS:
-        CONTROLLERS.register(cfg.name, _resolve(cfg._target_))
-    return CONTROLLERS[cfg.name]
-
-
-def _resolve(target: str) -> ControllerSpec:
-    from hydra.utils import get_object
-
-    try:
-        obj = get_object(target)
-        spec = obj if isinstance(obj, ControllerSpec) else obj()
-    except Exception as err:  # an import error, a missing name or a failing factory: the user's module
-        reason = (str(err).strip().splitlines() or [""])[0].rstrip(":")
-        raise ConfigError(f"controller._target_={target!r} is invalid ({type(err).__name__}: {reason}); allowed "
-                          "an importable path to a ControllerSpec or a function returning one") from None
-    if not isinstance(spec, ControllerSpec):
-        raise ConfigError(f"controller._target_={target!r} is invalid: it gave a {type(spec).__name__}; allowed a "
-                          "ControllerSpec or a function returning one")
-    return spec
+    return CONTROLLERS.lookup(cfg.name, cfg._target_, "controller._target_")
 
 
 def build_controller(cfg: ControllerConfig, env_cfg: EnvConfig) -> Controller:

@@ -16,6 +16,7 @@ key                   width      value
 ``nearest_obstacle``  2          distance to the nearest obstacle surface (clipped to obstacle_sensing_range) and
                                  its head-frame bearing (zeta_25:26)
 ``is_init``           1 (bool)   True at a reset and on the step after a snake diverged and the env reset it
+``<sensor>``          its own    each of ``env.sensors``, a registered sensor's window means (snakerl.robot.sensors)
 ====================  =========  ==============================================================================
 
 zeta_9:14 (C1's previous outputs: its raw tonic actions a1, its option, its beta) are not the env's: they are
@@ -46,6 +47,7 @@ from snakerl.env.task import (FAILURE_NONE, TaskState, gait_window_steps, obstac
 from snakerl.robot.batch import BatchPhysics
 from snakerl.robot.builder import build_snake, contact_vector
 from snakerl.robot.pneumatics import Pneumatics
+from snakerl.robot.sensors import sensor_layout
 
 DTYPE = torch.float32
 FLAG_KEYS = ("event", "jammed", "goal_reached", "diverged", "head_contact", "is_init")
@@ -114,7 +116,8 @@ class SnakeEnv(EnvBase):
         sizes.update({"contact_force": 2 * (n + 1), "cpg_output": n, "head_position": 2, "head_velocity": 2,
                       "velocity": 2, "goal_velocity": 1, "goal_position": 2, "tonic_input": n, "kf": 1, "r_goal": 1,
                       "r_att": 1, "r_rep": 1})
-        spec = {k: Unbounded(shape=(*b, sizes[k]), dtype=DTYPE) for k in VECTOR_KEYS}
+        sizes.update({name: len(scale) for name, scale in sensor_layout(self.cfg).items()})
+        spec = {k: Unbounded(shape=(*b, sizes[k]), dtype=DTYPE) for k in (*VECTOR_KEYS, *self.snake.sensor_slices)}
         spec.update({f"r_{name}": Unbounded(shape=(*b, 1), dtype=DTYPE) for name in self.reward_terms})
         spec.update({k: Binary(n=1, shape=(*b, 1), dtype=torch.bool) for k in FLAG_KEYS})
         spec["failure"] = Categorical(3, shape=(*b, 1), dtype=torch.int64)
@@ -216,6 +219,7 @@ class SnakeEnv(EnvBase):
         out = self._observe(np.zeros((N, 4 * (self.n + 1))), np.zeros((N, self.n)), np.zeros((N, self.n)), zeros,
                             zeros, np.zeros((N, 2)))
         out["velocity"], out["goal_velocity"], out["head_contact"] = np.zeros((N, 2)), zeros, no
+        out.update(self.physics.zero_readings(N))
         out.update(self._flags(no, no, np.zeros(N, dtype=np.int64), no))
         out["is_init"] = mask
         out.update({"r_goal": zeros, "r_att": zeros, "r_rep": zeros,
@@ -316,7 +320,7 @@ class SnakeEnv(EnvBase):
         return {"goal": goal, "curvature": kappa, "contact": np.tanh(f / self.cfg.contact_scale),
                 "nearest_obstacle": nearest, "contact_force": f, "cpg_output": psi,
                 "head_position": self.position.copy(), "head_velocity": velocity,
-                "goal_position": self.task.goal.copy(), "event": event}
+                "goal_position": self.task.goal.copy(), "event": event, **self.physics.readings}
 
     @staticmethod
     def _flags(jammed, reached, failure, diverged) -> dict:

@@ -40,6 +40,10 @@ class BatchPhysics:
         self._models = [self.model] * num_envs
         self._buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.diverged = np.zeros(num_envs, dtype=bool)
+        self.readings = self.zero_readings(num_envs)
+
+    def zero_readings(self, count: int) -> dict[str, np.ndarray]:
+        return {name: np.zeros((count, sl.stop - sl.start)) for name, sl in self.snake.sensor_slices.items()}
 
     def reset(self, mask: np.ndarray) -> None:
         self.state[mask] = self.initial_state
@@ -62,7 +66,7 @@ class BatchPhysics:
         and the curvature (rad) at the window's end [N, n].
 
         Snakes whose state turns non-finite or whose velocities explode are returned in ``self.diverged``
-        and left for the caller to reset.
+        and left for the caller to reset. ``self.readings`` holds each registered sensor's window means.
         """
         if active is not None and not active.all():
             return self._step_some(torque, active)
@@ -86,9 +90,10 @@ class BatchPhysics:
         touch = sensors[:, :, self.snake.touch_slice].mean(axis=1)
         com_velocity = sensors[:, :, self.snake.com_velocity_slice].mean(axis=1)
         curvature = sensors[:, -1, self.snake.curvature_slice].copy()
+        self.readings = {name: sensors[:, :, sl].mean(axis=1) for name, sl in self.snake.sensor_slices.items()}
         if bad.any():
             self.state[bad] = self.initial_state
-            for out in (touch, com_velocity, curvature):
+            for out in (touch, com_velocity, curvature, *self.readings.values()):
                 out[bad] = 0.0
         return touch, com_velocity, curvature
 
@@ -103,8 +108,9 @@ class BatchPhysics:
                    np.zeros((self.num_envs, 3)),
                    np.zeros((self.num_envs, self.snake.curvature_slice.stop - self.snake.curvature_slice.start)))
         self.diverged = np.zeros(self.num_envs, dtype=bool)
+        self.readings = self.zero_readings(self.num_envs)
         if parts is not None:
-            for out, part in zip(outputs, parts):
+            for out, part in zip((*outputs, *self.readings.values()), (*parts, *sub.readings.values())):
                 out[rows] = part
             self.state = self.state.copy()
             self.state[rows] = sub.state

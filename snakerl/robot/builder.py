@@ -23,13 +23,14 @@ rear-right, < 0 front-left.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
 from snakerl.arenas import obstacle_count
-from snakerl.config import EnvConfig
+from snakerl.config import ConfigError, EnvConfig
+from snakerl.robot.sensors import sensors_of
 
 GROUND_BIT, BODY_BIT = 1, 2  # wheels collide with the ground, bodies, links (and wheels) with obstacles
 SENSOR_QUADRANTS = {"A": (1, 1), "B": (1, -1), "C": (-1, 1), "D": (-1, -1)}  # (x sign, y sign)
@@ -49,6 +50,7 @@ class SnakeModel:
     head_body: int
     rigid_bodies: tuple[int, ...]
     link_bodies: tuple[int, ...]
+    sensor_slices: dict[str, slice] = field(default_factory=dict)  # sensordata of each registered sensor, by name
 
 
 def build_snake(cfg: EnvConfig) -> SnakeModel:
@@ -141,6 +143,11 @@ def build_snake(cfg: EnvConfig) -> SnakeModel:
                         objname=f"bend{i}")
     spec.add_sensor(name="com_velocity", type=mujoco.mjtSensor.mjSENS_SUBTREELINVEL, objtype=mujoco.mjtObj.mjOBJ_BODY,
                     objname="body0")
+    added = {}
+    for name, sensor in sensors_of(cfg).items():
+        before = len(spec.sensors)
+        sensor.add(spec, cfg)
+        added[name] = ([s.name for s in spec.sensors[before:]], len(sensor.scale(cfg)))
 
     model = spec.compile()
     n_touch = 4 * (r.n_links + 1)
@@ -154,7 +161,19 @@ def build_snake(cfg: EnvConfig) -> SnakeModel:
         head_body=model.body("body0").id,
         rigid_bodies=tuple(model.body(f"body{i}").id for i in range(r.n_links + 1)),
         link_bodies=tuple(model.body(b.name).id for b in links),
+        sensor_slices={name: _sensor_slice(model, name, *parts) for name, parts in added.items()},
     )
+
+
+def _sensor_slice(model: mujoco.MjModel, name: str, mujoco_names: list[str], width: int) -> slice:
+    """Where sensor ``name``'s readings lie in sensordata; its MuJoCo sensors must fill as many values as its scale."""
+    sensors = [model.sensor(s) for s in mujoco_names]
+    size = sum(int(s.dim[0]) for s in sensors)
+    if not sensors or size != width:
+        raise ConfigError(f"env.sensors.{name} is invalid: its MuJoCo sensors give {size} values and its scale "
+                          f"{width}; allowed a sensor whose scale has one entry per value")
+    start = int(sensors[0].adr[0])
+    return slice(start, start + size)
 
 
 def contact_vector(touch: np.ndarray) -> np.ndarray:
