@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from typing import Any, Optional
@@ -231,6 +232,28 @@ class JamConfig:
         _integer("env.jam.missing_steps", self.missing_steps, 1)
 
 
+BACKENDS = ("mujoco", "warp")
+
+
+@dataclass
+class PhysicsConfig:
+    """Which engine steps the snakes: MuJoCo's C engine on CPU threads, or mujoco_warp (docs/physics_backends.md)."""
+
+    backend: str = "mujoco"  # mujoco: mujoco.rollout (float64); warp: mujoco_warp, all snakes as one batch (float32)
+    device: str = "cpu"  # warp: the Warp device, cpu or cuda[:N]
+    nconmax: int = 32  # warp: contacts allocated per snake (10 wheels on the ground, the rest for posts)
+    njmax: int = 128  # warp: constraint rows per snake (4 per contact with the pyramidal cone)
+
+    def __post_init__(self) -> None:
+        _check(self.backend in BACKENDS, "env.physics.backend", "|".join(BACKENDS), self.backend)
+        _check(isinstance(self.device, str) and re.fullmatch(r"cpu|cuda(:\d+)?", self.device) is not None,
+               "env.physics.device", "cpu|cuda|cuda:N", self.device)
+        _integer("env.physics.nconmax", self.nconmax, 16, 4096)
+        _integer("env.physics.njmax", self.njmax, 64, 16384)
+        _check(self.backend != "warp" or importlib.util.find_spec("mujoco_warp") is not None, "env.physics.backend",
+               'mujoco, or warp with mujoco_warp installed (pip install -e ".[warp]")', self.backend)
+
+
 @dataclass
 class EnvConfig:
     scenario: str = "free"
@@ -249,6 +272,7 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     event: EventConfig = field(default_factory=EventConfig)
     jam: JamConfig = field(default_factory=JamConfig)
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 
     def __post_init__(self) -> None:
         _check(isinstance(self.scenario, str) and self.scenario.isidentifier(), "env.scenario",

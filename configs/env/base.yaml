@@ -9,6 +9,11 @@ control_dt: 0.1         # s per control step. ASSUMPTION: fine enough for the 30
 physics_dt: 0.01        # s per MuJoCo step; CPG and pneumatics integrate at this rate too
 episode_steps: 1000     # 100 s per episode; tasks (goals) follow one another inside it
 num_threads: 2          # MuJoCo rollout threads
+physics:                # the engine (docs/physics_backends.md)
+  backend: mujoco       # mujoco: MuJoCo's C engine, float64; warp: mujoco_warp, all snakes in one batch, float32
+  device: cpu           # warp: the Warp device, cpu or cuda[:N]
+  nconmax: 32           # warp: contacts allocated per snake (its 10 wheels on the ground, the rest for posts)
+  njmax: 128            # warp: constraint rows per snake (4 per contact with the pyramidal cone)
 contact_scale: 1.0      # N. zeta_15:24 = tanh(f / contact_scale). ASSUMPTION (paper: "pre-processed")
 obstacle_sensing_range: 1.0   # m, zeta_25 is clipped to this. ASSUMPTION
 

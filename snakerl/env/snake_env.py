@@ -90,7 +90,13 @@ class SnakeEnv(EnvBase):
         self.n = cfg.robot.n_links
         self.num_envs = num_envs
         self.snake = build_snake(cfg)
-        self.physics = BatchPhysics(self.snake, num_envs, cfg.num_threads)
+        if cfg.physics.backend == "warp":
+            from snakerl.robot.warp_batch import WarpBatchPhysics  # imports Warp: only where it is used
+
+            p = cfg.physics
+            self.physics = WarpBatchPhysics(self.snake, num_envs, p.device, p.nconmax, p.njmax)
+        else:
+            self.physics = BatchPhysics(self.snake, num_envs, cfg.num_threads)
         self.cpg = MatsuokaCPG(cfg.cpg, self.n)
         self.pneumatics = Pneumatics(cfg.robot.pneumatics, cfg.physics_dt)
         self.radii = np.asarray(cfg.goal.accept_radii, dtype=np.float64)
