@@ -1,5 +1,5 @@
 """Shared fixtures: one torch thread (the machine is shared), no telemetry, nothing written under the user's
-home, envs composed from configs/."""
+home but Warp's kernel cache, envs composed from configs/."""
 
 from __future__ import annotations
 
@@ -19,6 +19,9 @@ from pathlib import Path
 # subprocess, so that no tool the suite runs (rerun, matplotlib, torch) writes under the user's home.
 REAL_HOME = Path(pwd.getpwuid(os.getuid()).pw_dir)
 TEST_HOME = Path(tempfile.mkdtemp(prefix="snakerl-test-home-"))
+# Except Warp's kernel cache: compiled kernels (about a minute to build on 2 cores) stay where Warp keeps them
+# for this user, so that the next run, and a fresh clone's (CI), load them instead of compiling again.
+os.environ.setdefault("WARP_CACHE_PATH", os.path.join(os.environ.get("XDG_CACHE_HOME", REAL_HOME / ".cache"), "warp"))
 atexit.register(shutil.rmtree, TEST_HOME, ignore_errors=True)
 os.environ.update(CI="1", HOME=str(TEST_HOME), XDG_CONFIG_HOME=str(TEST_HOME / ".config"),
                   XDG_DATA_HOME=str(TEST_HOME / ".local" / "share"), XDG_CACHE_HOME=str(TEST_HOME / ".cache"),

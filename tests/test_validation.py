@@ -37,6 +37,7 @@ CASES = [
     ("kf_max_inf", "train.py", [*TRAIN, "env.cpg.kf_max=inf"], "env.cpg.kf_max"),
     ("max_torque_1e3", "train.py", [*TRAIN, "env.robot.pneumatics.max_torque=1e3"], "env.robot.pneumatics.max_torque"),
     ("lr_inf", "train.py", [*TRAIN, "algo.ppo.lr=inf"], "algo.ppo.lr"),
+    ("physics_backend", "train.py", [*TRAIN, "env.physics.backend=bullet"], "env.physics.backend='bullet' is invalid"),
     ("entropy_nan", "train.py", [*TRAIN, "algo.ppo.entropy_coef=nan"], "algo.ppo.entropy_coef"),
     ("clip_1e30", "train.py", [*TRAIN, "algo.ppo.clip_epsilon=1e30"], "algo.ppo.clip_epsilon"),
     ("gamma_2", "train.py", [*TRAIN, "algo.ppo.gamma=2"], "algo.ppo.gamma"),

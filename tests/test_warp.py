@@ -1,0 +1,93 @@
+"""The mujoco_warp backend (env.physics.backend=warp) on Warp's CPU device, against MuJoCo's C engine: qpos and
+touch signs (experiments/bench/warp_parity.py's scenario), divergences, the env's specs, a smoke training through
+the CLI, and the one-line error of a bad backend.
+
+One set of kernels serves the file (one model: the train scenario's); they compile once into Warp's kernel cache
+(about a minute on 2 cores), which tests/conftest.py keeps across runs."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from snakerl import make_env
+from snakerl.config import ConfigError
+from test_pipeline import train
+
+needs_warp = pytest.mark.skipif(importlib.util.find_spec("mujoco_warp") is None,
+                                reason="mujoco_warp is not installed (pip install -e '.[warp]')")
+STEPS = 100  # control windows of 10 physics steps
+
+
+@pytest.fixture(scope="module")
+def parity(env_config):
+    from experiments.bench.warp_parity import run_parity
+
+    return run_parity(env_config("train"), num_envs=4, steps=STEPS)
+
+
+@needs_warp
+def test_free_snakes_keep_the_c_engine_s_qpos_for_100_control_steps(parity):
+    assert parity["free_qpos_diff"].shape == (STEPS,)
+    assert parity["free_qpos_diff"].max() < 1e-3, parity["free_qpos_diff"][-1]
+
+
+@needs_warp
+def test_touch_signs_agree_wherever_either_engine_reports_a_clear_contact(parity):
+    from experiments.bench.warp_parity import sign_agreement
+
+    signs = sign_agreement(parity["f_c"], parity["f_w"])
+    assert signs["clear"] > 100  # the corridor's posts are touched
+    assert signs["opposite"] == 0 and signs["same_sign"] > 0.9, signs
+
+
+@needs_warp
+def test_a_diverged_snake_is_flagged_and_restarts_alone(parity):
+    from snakerl.robot.batch import QVEL_LIMIT
+
+    physics = parity["physics"]
+    state = physics.state
+    state[1, physics.qvel_slice.start] = float("nan")
+    state[2, physics.qvel_slice.start + 8] = 10 * QVEL_LIMIT
+    physics.state = state
+    touch, velocity, curvature = physics.step(np.zeros((4, 10, physics.snake.n_links)))
+    assert physics.diverged.tolist() == [False, True, True, False]
+    np.testing.assert_allclose(physics.state[1:3], np.tile(physics.initial_state, (2, 1)), atol=1e-6)
+    assert np.isfinite(physics.state).all() and not touch[1:3].any() and not curvature[1:3].any()
+
+
+@needs_warp
+def test_the_warp_env_has_the_c_engine_env_s_keys_and_specs(env_config):
+    from snakerl.robot.warp_batch import WarpBatchPhysics
+
+    env = make_env(env_config("train", "env.physics.backend=warp"), num_envs=2, seed=0)
+    assert isinstance(env.physics, WarpBatchPhysics)
+    check_env_specs(env, seed=0)
+    reference = make_env(env_config("train"), num_envs=2, seed=0)
+    assert env.full_observation_spec == reference.full_observation_spec
+    assert env.full_action_spec == reference.full_action_spec and env.full_done_spec == reference.full_done_spec
+    td = env.rollout(3)
+    assert td["next", "contact"].dtype == torch.float32 and not td["next", "diverged"].any()
+
+
+@needs_warp
+def test_smoke_training_runs_on_warp_through_the_cli(tmp_path):
+    tiny = ["budget.num_envs=2", "budget.frames_per_batch=16", "budget.pretrain_frames=16", "algo.ppo.minibatch_size=16"]
+    result = train("stage=pretrain", "budget=smoke", *tiny, "env.physics.backend=warp", f"run_dir={tmp_path}",
+                   f"hydra.run.dir={tmp_path}/hydra")
+    assert result.returncode == 0, result.stderr[-3000:]
+    info = json.loads((tmp_path / "pretrain" / "run.json").read_text())
+    assert info["env_steps"] == 16 and (tmp_path / "pretrain" / "c1.pt").exists()
+    assert "mujoco_warp on cpu: 2 snakes" in result.stdout + result.stderr
+
+
+def test_a_bad_backend_is_one_line_naming_the_field_and_the_choices(env_config):
+    with pytest.raises(ConfigError, match=r"^env\.physics\.backend='bullet' is invalid: allowed mujoco\|warp$"):
+        env_config("train", "env.physics.backend=bullet")
+    with pytest.raises(ConfigError, match=r"^env\.physics\.device='gpu' is invalid: allowed cpu\|cuda\|cuda:N$"):
+        env_config("train", "env.physics.device=gpu")
