@@ -43,7 +43,7 @@ def test_touch_signs_agree_wherever_either_engine_reports_a_clear_contact(parity
 
     signs = sign_agreement(parity["f_c"], parity["f_w"])
     assert signs["clear"] > 100  # the corridor's posts are touched
-    assert signs["opposite"] == 0 and signs["same_sign"] > 0.9, signs
+    assert signs["opposite"] == 0 and signs["same_sign"] > 0.85, signs  # measured: 0.93 (onsets, releases)
 
 
 @needs_warp

@@ -1,13 +1,14 @@
 """How closely the mujoco_warp backend follows MuJoCo's C engine (docs/physics_backends.md; tests/test_warp.py).
 
-    PYTHONPATH=. python experiments/bench/warp_parity.py [--steps 100] [--snakes 4] [--out parity.json]
+    PYTHONPATH=. python experiments/bench/warp_parity.py [--steps 100] [--snakes 4] [--no-multiccd] [--out FILE]
 
 Both engines get the same travelling-wave torques, control window after control window. The first half of the
 snakes run free on the ground (no post nearby): their qpos are compared after every window, the engines each
 stepping on from their own state. The second half crawl along a corridor of posts; since the engines' box-cylinder
 contacts differ (see the docs), each of their windows starts both engines from the C engine's state, so that the
 touch sensors are compared from the same states: their contact vectors f (Eq. 1) must agree in sign wherever
-either engine reports a clear contact, |f| > ``CLEAR`` N.
+either engine reports a clear contact, |f| > ``CLEAR`` N. ``--no-multiccd`` turns MuJoCo's multi-contact
+convex collisions off in both engines (a diagnostic: the project's model keeps them; a second set of kernels).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def wave(step: int, num_envs: int, k: int, n: int, dt: float, max_torque: float)
     return max_torque * np.sin(phase)
 
 
-def run_parity(cfg, num_envs: int = 4, steps: int = 100, device: str = "cpu") -> dict:
+def run_parity(cfg, num_envs: int = 4, steps: int = 100, device: str = "cpu", multiccd: bool = True) -> dict:
     """Step both engines through ``steps`` windows; returns the free snakes' qpos differences [steps], the
     post snakes' one-window qpos differences [steps] and their contact vectors ``f_c``, ``f_w`` [steps, m, 2(n+1)],
     the seconds each engine took, and the warp physics itself (for further checks)."""
@@ -46,6 +47,10 @@ def run_parity(cfg, num_envs: int = 4, steps: int = 100, device: str = "cpu") ->
     from snakerl.robot.warp_batch import WarpBatchPhysics
 
     snake = build_snake(cfg)
+    if not multiccd:
+        import mujoco
+
+        snake.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_MULTICCD
     c, w = BatchPhysics(snake, num_envs, 1), WarpBatchPhysics(snake, num_envs, device)
     free, posts = np.arange(num_envs) < num_envs // 2, np.arange(num_envs) >= num_envs // 2
     for i in np.flatnonzero(posts):
@@ -90,11 +95,12 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--snakes", type=int, default=4)
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--no-multiccd", action="store_true")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
-    run = run_parity(compose(["env=train"]).env, args.snakes, args.steps, args.device)
+    run = run_parity(compose(["env=train"]).env, args.snakes, args.steps, args.device, not args.no_multiccd)
     forced = run["forced_qpos_diff"]
-    report = {"steps": args.steps, "snakes": args.snakes, "device": args.device,
+    report = {"steps": args.steps, "snakes": args.snakes, "device": args.device, "multiccd": not args.no_multiccd,
               "free_qpos_max_abs_diff_end": float(run["free_qpos_diff"][-1]),
               "free_qpos_max_abs_diff_any": float(run["free_qpos_diff"].max()),
               "posts_one_window_qpos_diff_median": float(np.median(forced)),
