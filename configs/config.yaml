@@ -7,6 +7,7 @@ defaults:
   - budget: paper       # smoke (tests, minutes) | paper (the committed results)
   - collector: local    # local (torchrl Collector) | ray (RayCollector over collector.workers Ray actors)
   - logger: csv         # csv | tensorboard | wandb | none: where the training scalars stream (torchrl loggers)
+  - grid: default       # default | smoke: the worlds experiments/robustness.py maps (configs/grid/)
   - _self_
 
 seed: 0

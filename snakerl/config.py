@@ -464,6 +464,21 @@ class ScenariosConfig:
 
 
 @dataclass
+class GridConfig:
+    """The worlds experiments/robustness.py evaluates a run in: every pneumatic lag with every snake-post friction."""
+
+    lag: list[float] = field(default_factory=lambda: [0.04, 0.08, 0.15, 0.25])  # env.robot.pneumatics.lag, s
+    friction: list[float] = field(default_factory=lambda: [0.3, 0.6, 1.0])  # env.robot.shell_friction
+
+    def __post_init__(self) -> None:
+        _numbers("grid.lag", self.lag)
+        _numbers("grid.friction", self.friction)
+        for name in ("lag", "friction"):
+            values = list(getattr(self, name))
+            _check(len(set(values)) == len(values), f"grid.{name}", "a list without repeated values", values)
+
+
+@dataclass
 class Config:
     seed: int = 0
     stage: str = "pipeline"
@@ -480,6 +495,7 @@ class Config:
     tests: Optional[int] = None  # evaluate/record: number of tasks (default budget.eval_tests)
     out: Optional[str] = None  # evaluate: metrics directory; record: the .rrd file
     steps: Optional[int] = None  # record: control steps to record
+    grid: GridConfig = field(default_factory=GridConfig)  # robustness: the worlds of the map (configs/grid/)
     resume: str = "check"  # train: "force" resumes a run directory whose recorded settings differ (run.json notes it)
 
     def __post_init__(self) -> None:
@@ -512,6 +528,7 @@ def register() -> None:
     cs.store(group="budget", name="budget_schema", node=BudgetConfig)
     cs.store(group="collector", name="collector_schema", node=CollectorConfig)
     cs.store(group="logger", name="logger_schema", node=LoggerConfig)
+    cs.store(group="grid", name="grid_schema", node=GridConfig)
 
 
 def to_object(cfg: DictConfig | Any, schema: type | None = None) -> Any:

@@ -30,7 +30,7 @@ RUN_INFO = "run.json"
 IGNORED = ("run_dir", "stage", "device", "resume", "tests", "out", "steps", "budget.name", "budget.eval_tests",
            "budget.eval_max_steps")
 IGNORED_SUFFIXES = (".num_threads",)  # MuJoCo threads step independent snakes: the same numbers on any count
-IGNORED_PREFIXES = ("logger.",)  # where the training scalars stream, not what they are
+IGNORED_PREFIXES = ("logger.", "grid.")  # where the training scalars stream; the worlds robustness.py evaluates in
 # Settings retired from the core (docs/research_log.md, "Retired from the core"), each with the value today's code
 # behaves as: a run recorded at that value resumes, one recorded at another value does not.
 RETIRED = {"controller.r2_mirror": False, "controller.r2_inputs": "all", "controller.mixing.mode": "linear",
