@@ -41,6 +41,11 @@ class BatchPhysics:
         self._buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.diverged = np.zeros(num_envs, dtype=bool)
 
+    def use_models(self, models: list[mujoco.MjModel]) -> None:
+        """Step snake i with ``models[i]``: a copy of the snake's model whose physical values differ (domain
+        randomisation, snakerl.env.randomize); its sizes must be the compiled model's."""
+        self._models = list(models)
+
     def reset(self, mask: np.ndarray) -> None:
         self.state[mask] = self.initial_state
 
@@ -96,7 +101,7 @@ class BatchPhysics:
         rows = np.flatnonzero(active)
         sub = BatchPhysics.__new__(BatchPhysics)
         sub.__dict__.update(self.__dict__)
-        sub.num_envs, sub._models, sub._buffers = len(rows), self._models[: len(rows)], None
+        sub.num_envs, sub._models, sub._buffers = len(rows), [self._models[i] for i in rows], None
         sub.state, sub.obstacles = self.state[rows], self.obstacles[rows]
         parts = sub.step(torque[rows]) if len(rows) else None
         outputs = (np.zeros((self.num_envs, self.snake.touch_slice.stop - self.snake.touch_slice.start)),
