@@ -15,12 +15,21 @@ import torch
 from snakerl.config import PneumaticsConfig
 
 
+def lag_alpha(lag: float, dt: float) -> float:
+    """The exact discretisation of the first-order lag over ``dt``."""
+    return 1.0 - math.exp(-dt / lag)
+
+
 class Pneumatics:
-    """Chamber pressures [..., 2, n] (left/+ chamber, right/- chamber) and the torque they make."""
+    """Chamber pressures [..., 2, n] (left/+ chamber, right/- chamber) and the torque they make.
+
+    ``alpha`` and ``noise_std`` are the config's scalars, or arrays [N, 1, 1] and [N, 1, 1, 1] of one value per
+    snake (set by snakerl.env.randomize), which broadcast over the pressures and the noise of N snakes."""
 
     def __init__(self, cfg: PneumaticsConfig, dt: float):
         self.cfg = cfg
-        self.alpha = 1.0 - math.exp(-dt / cfg.lag)  # exact discretisation of the first-order lag
+        self.alpha = lag_alpha(cfg.lag, dt)
+        self.noise_std = cfg.noise_std
         self.norm = math.tanh(cfg.saturation)
 
     def torque(self, pressure: torch.Tensor) -> torch.Tensor:
@@ -42,7 +51,7 @@ class Pneumatics:
         torch's, so the torques are bit for bit those of the all-torch version."""
         command = np.minimum(np.maximum(command, -1.0), 1.0)  # np.clip's wrapper costs more
         target = np.stack((np.maximum(command, 0.0), np.maximum(-command, 0.0)), axis=-2)  # [..., K, 2, n]
-        noise = self.cfg.noise_std * torch.randn(target.shape, generator=generator, dtype=torch.float64).numpy()
+        noise = self.noise_std * torch.randn(target.shape, generator=generator, dtype=torch.float64).numpy()
         observed = np.empty_like(target)
         for k in range(target.shape[-3]):
             pressure = pressure + self.alpha * (target[..., k, :, :] - pressure)
