@@ -231,6 +231,57 @@ class JamConfig:
         _integer("env.jam.missing_steps", self.missing_steps, 1)
 
 
+RANDOMIZED = {  # env.randomize range -> (least low, whether low may equal it, greatest high)
+    "lag": (0.0, False, math.inf),  # pneumatic lag, s
+    "shell_friction": (0.0, False, math.inf),  # snake-post friction: the rigid bodies' (and wheels') coefficient
+    "wheel_friction": (0.0, False, math.inf),  # wheel-ground friction
+    "link_mass": (0.0, False, math.inf),  # scale of each soft link's mass and inertia (one draw per link)
+    "max_torque": (0.0, False, MAX_TORQUE),  # chamber torque at full pressure, N m
+    "noise_std": (0.0, True, 1.0),  # chamber pressure noise, fraction of full pressure
+    "touch_noise": (0.0, True, math.inf),  # std of the noise on each touch reading, N
+    "touch_threshold": (0.0, True, math.inf),  # a touch reading at or below it reads 0, N
+    "push_speed": (0.0, True, math.inf),  # lateral velocity change of a push, m/s
+}
+
+
+@dataclass
+class RandomizeConfig:
+    """Per-snake domain randomisation (snakerl.env.randomize): each range [low, high] is drawn per snake at its
+    reset, uniformly (log-uniformly for the names in ``log_uniform``); a null range keeps the nominal value, and
+    with ``enabled`` false nothing is drawn: the nominal world, bit for bit."""
+
+    enabled: bool = False
+    lag: Optional[list[float]] = field(default_factory=lambda: [0.04, 0.25])
+    shell_friction: Optional[list[float]] = field(default_factory=lambda: [0.3, 1.0])
+    wheel_friction: Optional[list[float]] = field(default_factory=lambda: [0.7, 1.3])
+    link_mass: Optional[list[float]] = field(default_factory=lambda: [0.8, 1.25])
+    max_torque: Optional[list[float]] = field(default_factory=lambda: [0.16, 0.24])
+    noise_std: Optional[list[float]] = field(default_factory=lambda: [0.0, 0.06])
+    touch_noise: Optional[list[float]] = field(default_factory=lambda: [0.0, 0.01])
+    touch_threshold: Optional[list[float]] = field(default_factory=lambda: [0.03, 0.1])
+    push_speed: Optional[list[float]] = field(default_factory=lambda: [0.05, 0.15])
+    push_rate: float = 0.0  # pushes per second and snake (0: none); each one's side is drawn at random
+    log_uniform: list[str] = field(default_factory=lambda: ["lag", "link_mass"])
+
+    def __post_init__(self) -> None:
+        for name, (least, closed, greatest) in RANDOMIZED.items():
+            values = getattr(self, name)
+            if values is None:
+                continue
+            values = list(values)
+            low_ok = len(values) == 2 and all(_finite(v) for v in values) and (
+                values[0] >= least if closed else values[0] > least)
+            _check(low_ok and values[0] <= values[1] <= greatest, f"env.randomize.{name}",
+                   f"null or [low, high] with {least:g} {'<=' if closed else '<'} low <= high"
+                   + ("" if greatest == math.inf else f" <= {greatest:g}"), values)
+        _non_negative("env.randomize.push_rate", self.push_rate)
+        for name in self.log_uniform:
+            _check(name in RANDOMIZED, "env.randomize.log_uniform", f"names of {'|'.join(RANDOMIZED)}", name)
+            values = getattr(self, name)
+            _check(values is None or values[0] > 0, f"env.randomize.{name}",
+                   "a range with low > 0 (it is in env.randomize.log_uniform)", values)
+
+
 @dataclass
 class EnvConfig:
     scenario: str = "free"
@@ -249,6 +300,7 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     event: EventConfig = field(default_factory=EventConfig)
     jam: JamConfig = field(default_factory=JamConfig)
+    randomize: RandomizeConfig = field(default_factory=RandomizeConfig)
 
     def __post_init__(self) -> None:
         _check(isinstance(self.scenario, str) and self.scenario.isidentifier(), "env.scenario",

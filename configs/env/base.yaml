@@ -102,3 +102,19 @@ jam:
   # gait cycle at the fastest K_f) is below v0 — the paper's "linear velocity" is the goal-direction one (its
   # missing rule), and a wedged snake's wave keeps both its velocity and its head contact flickering within every
   # cycle. Two other readings were measured and retired (docs/research_log.md, "Retired from the core").
+
+randomize:              # per-snake domain randomisation, drawn at each snake's reset (snakerl.env.randomize,
+                        # docs/robustness.md). Off: the nominal world above, bit for bit. A range [low, high] is
+                        # drawn uniformly (log-uniformly for the names in log_uniform); null keeps the nominal value.
+  enabled: false
+  lag: [0.04, 0.25]     # s: the robustness map's lag axis (0.3 s bounds it, see pneumatics.lag)
+  shell_friction: [0.3, 1.0]   # snake-post friction (the posts carry 0): printed PLA up to silicone's mu
+  wheel_friction: [0.7, 1.3]   # wheel-ground friction, +-30% about 1.0
+  link_mass: [0.8, 1.25]       # scale of each soft link's mass and inertia, one draw per link
+  max_torque: [0.16, 0.24]     # N m, +-20% about pneumatics.max_torque
+  noise_std: [0.0, 0.06]       # chamber pressure noise, from none to twice pneumatics.noise_std
+  touch_noise: [0.0, 0.01]     # N, std of Gaussian noise on each touch reading (clipped at 0)
+  touch_threshold: [0.03, 0.1] # N: a touch reading at or below it reads 0, a dead band above the noise (3 std)
+  push_speed: [0.05, 0.15]     # m/s, lateral velocity change of a push, drawn per episode
+  push_rate: 0.0        # pushes per second and snake (0: none), each to a random side at a control step's start
+  log_uniform: [lag, link_mass]

@@ -41,6 +41,7 @@ from torchrl.envs import EnvBase
 from snakerl.config import EnvConfig
 from snakerl.cpg import MatsuokaCPG
 from snakerl.env import reward as apf
+from snakerl.env.randomize import World
 from snakerl.env.task import (FAILURE_NONE, TaskState, gait_window_steps, obstacle_field, sample_goals, update_rules,
                               wrap_angle)
 from snakerl.robot.batch import BatchPhysics
@@ -93,6 +94,7 @@ class SnakeEnv(EnvBase):
         self.physics = BatchPhysics(self.snake, num_envs, cfg.num_threads)
         self.cpg = MatsuokaCPG(cfg.cpg, self.n)
         self.pneumatics = Pneumatics(cfg.robot.pneumatics, cfg.physics_dt)
+        self.world = World(cfg, self.snake, self.physics, self.pneumatics, num_envs)  # env.randomize
         self.radii = np.asarray(cfg.goal.accept_radii, dtype=np.float64)
         self.reward_terms = {name: (apf.REWARD_TERMS[name], weight) for name, weight in cfg.reward.terms.items()}
         self.divergence_count = 0
@@ -118,6 +120,7 @@ class SnakeEnv(EnvBase):
         spec.update({f"r_{name}": Unbounded(shape=(*b, 1), dtype=DTYPE) for name in self.reward_terms})
         spec.update({k: Binary(n=1, shape=(*b, 1), dtype=torch.bool) for k in FLAG_KEYS})
         spec["failure"] = Categorical(3, shape=(*b, 1), dtype=torch.int64)
+        spec.update(self.world.specs(b))
         self.observation_spec = Composite(spec, shape=b)
         self.reward_spec = Unbounded(shape=(*b, 1), dtype=DTYPE)
         self.done_spec = Composite(
@@ -131,6 +134,7 @@ class SnakeEnv(EnvBase):
         seed = 0 if seed is None else int(seed)
         self.rng = np.random.default_rng(seed)
         self.torch_rng = torch.Generator().manual_seed(seed)
+        self.world.seed(seed)
 
     def _allocate(self) -> None:
         n, N = self.n, self.num_envs
@@ -195,6 +199,7 @@ class SnakeEnv(EnvBase):
         return np.maximum(dist[rows, j], 0.0), angle
 
     def _reset_snakes(self, mask: np.ndarray) -> None:
+        self.world.draw(mask)
         self.physics.reset(mask)
         count = int(mask.sum())
         self.cpg_state[torch.from_numpy(mask)] = self.cpg.initial_state(count, self.torch_rng)
@@ -254,6 +259,7 @@ class SnakeEnv(EnvBase):
         if not np.isfinite(action.detach().numpy()).all():  # numpy's check costs a tenth of torch's here
             raise ValueError("action contains NaN or inf: every entry must be finite")
         torque, psi_end, u_e, kf = self._window_torques(action)
+        self.world.push(self.heading, ~self.held)
         if self.held.any():
             touch, com_velocity, curvature_rad = self.physics.step(torque, ~self.held)
         else:
@@ -308,7 +314,7 @@ class SnakeEnv(EnvBase):
     # ------------------------------------------------------------------ outputs
     def _observe(self, touch, curvature_rad, psi, rho_dot, theta_dot, velocity) -> dict:
         kappa = curvature_rad / self.cfg.robot.link_length
-        f = contact_vector(touch)
+        f = contact_vector(self.world.sense(touch))
         d_o, angle_o = self._nearest_obstacle()
         event = (np.linalg.norm(f, axis=1) > 0) | (d_o < self.cfg.event.detection_distance)
         goal = np.stack((self.rho, rho_dot, self.theta, theta_dot), axis=1)
@@ -316,7 +322,7 @@ class SnakeEnv(EnvBase):
         return {"goal": goal, "curvature": kappa, "contact": np.tanh(f / self.cfg.contact_scale),
                 "nearest_obstacle": nearest, "contact_force": f, "cpg_output": psi,
                 "head_position": self.position.copy(), "head_velocity": velocity,
-                "goal_position": self.task.goal.copy(), "event": event}
+                "goal_position": self.task.goal.copy(), "event": event, **self.world.observed()}
 
     @staticmethod
     def _flags(jammed, reached, failure, diverged) -> dict:
