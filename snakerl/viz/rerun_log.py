@@ -11,6 +11,8 @@ Entities (links numbered 1..n and rigid bodies 0..n, head first, as in ``snakerl
   ``ARROW_LENGTH * tanh(|f| / contact_scale)``; ``contact/f/f_j``: f as scalars.
 - ``cpg/psi/link_i``, ``cpg/tonic/link_i``, ``cpg/kf``, ``snake/curvature/link_i``, ``reward/total|goal|att|rep``,
   ``flags/event|jammed|goal_reached|failure`` (failure: 0 none, 1 starvation, 2 missed).
+- ``world/<name>``: the snake's randomised world (``env.randomize``), one scalar per parameter (per link for
+  ``link_mass``), drawn at each of its resets.
 
 Further per-step series (a policy's outputs) go through :meth:`TrajectoryRecorder.log_scalars`, or through
 ``extra_keys`` of :func:`record_rollout`; ``extra_views`` gives them plots in the default blueprint.
@@ -30,6 +32,7 @@ from tensordict.utils import NestedKey
 from tqdm import tqdm
 
 from snakerl.config import ConfigError
+from snakerl.env.randomize import WORLD_KEYS
 
 ARROW_LENGTH = 0.1  # m, drawn length of a saturated contact force
 CIRCLE_POINTS = 65
@@ -77,7 +80,8 @@ class TrajectoryRecorder:
     def _blueprint(self, extra_views: Sequence[str]) -> rrb.Blueprint:
         scene = rrb.Spatial3DView(name="scene", origin="/",
                                   contents=["snake/body", "snake/bodies", "obstacles", "goal/**", "contact/forces"])
-        origins = ["cpg/psi", "cpg/tonic", "cpg/kf", "snake/curvature", "contact/f", "reward", "flags", *extra_views]
+        origins = ["cpg/psi", "cpg/tonic", "cpg/kf", "snake/curvature", "contact/f", "reward", "flags", *extra_views,
+                   *(["world"] if self.env.cfg.randomize.enabled else [])]
         plots = rrb.Tabs(*(rrb.TimeSeriesView(name=o, origin=o) for o in origins))
         return rrb.Blueprint(rrb.Horizontal(scene, plots, column_shares=[3, 2]), collapse_panels=True)
 
@@ -118,6 +122,9 @@ class TrajectoryRecorder:
         for key, path in SERIES:
             if key in data.keys():
                 self.log_scalars(path, data[key], self.link_labels)
+        for name, key in WORLD_KEYS.items():
+            if key in data.keys():
+                self.log_scalars(f"world/{name}", data[key], self.link_labels)
         for path, value in (extra or {}).items():
             self.log_scalars(path, value)
 
