@@ -24,7 +24,13 @@ untrained, deterministic, test scenario; env construction included) over the rat
 with a fixed action for as many steps: the median over three evaluation/stepping pairs (``block_ratio``: best
 evaluation over best stepping).
 
+``randomize`` (with ``--randomize``): env steps/s of the train scenario with domain randomisation on
+(``train_randomized``, env.randomize's ranges) and off, ``--num-envs``' largest batch on ``--threads`` threads; each
+step of one env is paired with a step of the other right after it, and ``ratio_on_to_off`` is the median over the
+pairs of the off step's time over the on step's (1: no cost).
+
     python experiments/bench/env_speed.py [--num-envs 1 8 32] [--steps 100] [--threads 1] [--train-batches 2]
+    python experiments/bench/env_speed.py --randomize --skip env train eval --num-envs 32
 """
 
 from __future__ import annotations
@@ -104,6 +110,25 @@ def time_paired(env, physics: BatchPhysics, steps: int) -> tuple[np.ndarray, np.
         raw_t[i] = time_raw(physics, calls[-1:])
     del env.physics.step
     return env_t, raw_t
+
+
+def time_randomized(threads: int, num_envs: int, steps: int, warmup: int) -> dict:
+    """Env steps/s with randomisation off and on, each on-step paired with an off-step right after it."""
+    envs = [make_env(env_config(threads, scenario), num_envs=num_envs, seed=0) for scenario in ("train", "train_randomized")]
+    tds = [env.reset() for env in envs]
+    action = torch.tensor([[0.5] * envs[0].n + [0.5]] * num_envs)
+    times = np.empty((2, steps))
+    for i in range(-warmup, steps):
+        for j in (1, 0):
+            tds[j]["action"] = action
+            start = time.perf_counter()
+            tds[j] = envs[j].step_mdp(envs[j].step(tds[j]))
+            if i >= 0:
+                times[j, i] = time.perf_counter() - start
+    return {"ratio_on_to_off": round(float(np.median(times[0] / times[1])), 3),
+            "off_steps_per_s": round(num_envs / float(np.median(times[0])), 1),
+            "on_steps_per_s": round(num_envs / float(np.median(times[1])), 1),
+            "num_envs": num_envs, "steps": steps, "threads": threads}
 
 
 def time_training(threads: int, batches: int, repeats: int) -> dict:
@@ -190,6 +215,7 @@ def main() -> None:
     parser.add_argument("--eval-tests", type=int, default=32)
     parser.add_argument("--eval-steps", type=int, default=200)
     parser.add_argument("--skip", nargs="*", default=[], choices=["env", "train", "eval"])
+    parser.add_argument("--randomize", action="store_true", help="also time the env with env.randomize on vs off")
     args = parser.parse_args()
     torch.set_num_threads(1)
 
@@ -232,7 +258,10 @@ def main() -> None:
     if scaling:  # paired: each call replayed on 1 and on 2 threads back to back, median of the per-call ratios
         pairs = [time_raw(scaling[1], [c]) / time_raw(scaling[2], [c]) for _ in range(args.repeats) for c in largest_calls]
         scaling = {"paired": float(np.median(pairs)), "block": block_scaling[1] / block_scaling[2]}
-    training = evaluation = None
+    training = evaluation = randomized = None
+    if args.randomize:
+        randomized = time_randomized(args.threads, largest, args.repeats * args.steps, args.warmup)
+        print(f"randomize: {randomized}", flush=True)
     if "train" not in args.skip:
         training = time_training(args.train_threads, args.train_batches, 2)
         print(f"training: {training}", flush=True)
@@ -249,6 +278,7 @@ def main() -> None:
         "eval_to_env_ratio": evaluation and evaluation["ratio"],
         "training": training,
         "evaluation": evaluation,
+        "randomize": randomized,
         "num_envs": {str(n): r for n, r in results.items()},
         "threads": args.threads,
         "steps": args.steps,
