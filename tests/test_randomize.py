@@ -3,8 +3,8 @@
 Randomisation off is the nominal env bit for bit, whatever ranges the block holds; a draw pinned at a value is
 the world whose config has that value, bit for bit (so every draw takes effect where the config's value would);
 draws are seeded, recorded (observation keys, the collector's batches, Rerun) and leave the env's other random
-streams alone. The map runs a 2 x 2 grid on the committed Table I networks, and its nominal cell is
-experiments/evaluate.py's evaluation on the same tasks.
+streams alone. The map runs a 2 x 2 grid on the committed Table I networks, its nominal cell is
+experiments/evaluate.py's evaluation on the same tasks, and its friction axis is the posts' coefficient.
 """
 
 from __future__ import annotations
@@ -19,11 +19,12 @@ import numpy as np
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 import snakerl
 from snakerl.config import RANDOMIZED, ConfigError, to_object
 from snakerl.env.randomize import WORLD_KEYS
-from snakerl.evaluation.runner import evaluate_run
+from snakerl.evaluation.runner import controller_policy, evaluate_run
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED0 = ROOT / "results" / "paper" / "seed0"
@@ -172,3 +173,29 @@ def test_robustness_map_runs_a_2x2_grid_and_its_nominal_cell_is_evaluate(tmp_pat
     cell = json.loads((out / "lag0.08_mu0.3" / "metrics.json").read_text())
     assert json.dumps(cell["controllers"]) == json.dumps(evaluated["controllers"])
     assert json.dumps(cell["paired"]) == json.dumps(evaluated["paired"])
+
+
+@pytest.mark.skipif(not (SEED0 / "fictitious_play" / "r2.pt").exists(), reason="needs the committed paper run")
+def test_the_friction_axis_is_the_posts_coefficient():
+    """The map's friction axis sets the shell's coefficient; giving the posts that coefficient instead (the
+    snake's materials kept) is the same world bit for bit, since a contact takes the larger of its geoms' values
+    and the silicone links' 1.0 is at least every value of the axis."""
+    cfg = snakerl.compose(["env=test", "env.num_threads=1"])
+    policy = controller_policy("obstacle_aware_ppoc_cpg", cfg, cfg.env, SEED0)
+
+    def heads(overrides, posts=None):
+        env = snakerl.make_env("test", num_envs=4, seed=0, overrides=["env.num_threads=1", *overrides], policy=policy)
+        if posts is not None:
+            model = env.base_env.snake.model  # the one model every snake steps with
+            model.geom_friction[[model.body_geomadr[model.body(f"obstacle{j}").id]
+                                 for j in range(env.base_env.snake.n_obstacles)], 0] = posts
+        td, out = env.reset(), []
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            for _ in range(120):
+                td = env.step(policy(td))
+                out.append(td["next", "head_position"])
+                td = env.step_mdp(td)
+        return torch.stack(out)
+
+    shell = heads(["env.robot.shell_friction=0.6"])
+    assert torch.equal(shell, heads([], posts=0.6)) and not torch.equal(shell, heads([]))
