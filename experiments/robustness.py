@@ -11,13 +11,15 @@ friction 0 and MuJoCo takes the larger coefficient of two geoms, so the shell's 
 every contact between a rigid body and a post, while the silicone links keep theirs (docs/robustness.md says why
 this is the axis). Each cell is one :func:`~snakerl.evaluation.runner.evaluate_run` (the rows' metrics with 95%
 intervals and the runner's paired differences on the same tasks), written to ``<out>/<cell>/``; ``<out>`` gets
-``metrics.json`` and ``table.md`` folding the cells, ``success.png`` (a success-rate heatmap per row) and
-``paired.png`` (the paired success differences of ``HEATMAP_PAIRS``).
+``metrics.json`` and ``table.md`` folding the cells (with each cell's wall and CPU seconds), ``success.png`` (a
+success-rate heatmap per row) and ``paired.png`` (the paired success differences of ``HEATMAP_PAIRS``).
 """
 
 from __future__ import annotations
 
 import json
+import logging
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -38,6 +40,7 @@ AXES = {"lag": "env.robot.pneumatics.lag", "friction": "env.robot.shell_friction
 HEATMAP_PAIRS = ("aware_minus_free", "aware_minus_single_player", "aware_minus_r2_neutral")
 MEASURE = "success_rate"  # what the heatmaps show
 DPI = 110
+log = logging.getLogger(__name__)
 
 
 def cell_env(env_cfg: EnvConfig, lag: float, friction: float) -> EnvConfig:
@@ -59,7 +62,7 @@ def fold(cells: list[dict], env_cfg: EnvConfig) -> dict:
             "cells": [{"lag": c["lag"], "friction": c["friction"], "dir": cell_name(c["lag"], c["friction"]),
                        "controllers": {name: {k: m[k] for k in (*METRICS, "ci95", "tests", "failures")}
                                        for name, m in c["metrics"]["controllers"].items()},
-                       "paired": c["metrics"]["paired"]} for c in cells],
+                       "paired": c["metrics"]["paired"], "wall_s": c["wall_s"], "cpu_s": c["cpu_s"]} for c in cells],
             "machine": fingerprint()}
 
 
@@ -106,8 +109,8 @@ def heatmaps(folded: dict, lags: list[float], frictions: list[float], panels: di
     its interval written in each cell and the nominal world outlined."""
     columns = min(len(panels), 4)
     rows = -(-len(panels) // columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(1.1 * len(frictions) * columns + 1.5, 0.8 * len(lags) * rows + 1.2),
-                             squeeze=False, constrained_layout=True)
+    size = (1.1 * len(frictions) * columns + 1.5, 0.8 * len(lags) * rows + 1.2)
+    fig, axes = plt.subplots(rows, columns, figsize=size, squeeze=False, constrained_layout=True)
     nominal = folded["nominal"]
     for ax in axes.flat[len(panels):]:
         ax.axis("off")
@@ -150,9 +153,12 @@ def main(cfg, raw):
     cells = []
     for lag in lags:
         for friction in frictions:
-            world = cell_env(env_cfg, lag, friction)
-            metrics = evaluate_run(replace(cfg, out=str(out / cell_name(lag, friction))), world, run_dir)
-            cells.append({"lag": lag, "friction": friction, "metrics": metrics})
+            wall, cpu = time.perf_counter(), time.process_time()
+            metrics = evaluate_run(replace(cfg, out=str(out / cell_name(lag, friction))),
+                                   cell_env(env_cfg, lag, friction), run_dir)
+            wall, cpu = round(time.perf_counter() - wall, 1), round(time.process_time() - cpu, 1)
+            log.info("cell %s took %.0f s (%.0f s of CPU)", cell_name(lag, friction), wall, cpu)
+            cells.append({"lag": lag, "friction": friction, "metrics": metrics, "wall_s": wall, "cpu_s": cpu})
     folded = fold(cells, env_cfg)
     write_text_atomic(json.dumps(folded, indent=2), out / "metrics.json")
     write_text_atomic(table(folded, lags, frictions), out / "table.md")

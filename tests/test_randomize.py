@@ -76,7 +76,8 @@ def test_randomisation_off_is_the_nominal_env_bit_for_bit():
     ("train", {"lag": 0.15, "shell_friction": 0.6, "wheel_friction": 0.8, "noise_std": 0.05},
      ["env.robot.pneumatics.lag=0.15", "env.robot.shell_friction=0.6", "env.robot.wheel_friction=0.8",
       "env.robot.pneumatics.noise_std=0.05"]),
-    ("free", {"link_mass": 1.2, "max_torque": 0.22}, ["env.robot.link_mass=0.048", "env.robot.pneumatics.max_torque=0.22"]),
+    ("free", {"link_mass": 1.2, "max_torque": 0.22},
+     ["env.robot.link_mass=0.048", "env.robot.pneumatics.max_torque=0.22"]),
 ])
 def test_a_pinned_draw_is_the_world_of_that_config_value(scenario, draw, config):
     _, drawn = roll(pinned(draw), scenario)
@@ -165,7 +166,8 @@ def test_robustness_map_runs_a_2x2_grid_and_its_nominal_cell_is_evaluate(tmp_pat
     assert done.returncode == 0, done.stderr[-2000:]
     folded = json.loads((out / "metrics.json").read_text())
     assert [(c["lag"], c["friction"]) for c in folded["cells"]] == [(0.08, 0.3), (0.08, 1.0), (0.15, 0.3), (0.15, 1.0)]
-    assert {"aware_minus_free", "aware_minus_single_player", "aware_minus_r2_neutral"} <= set(folded["cells"][0]["paired"])
+    paired = set(folded["cells"][0]["paired"])
+    assert {"aware_minus_free", "aware_minus_single_player", "aware_minus_r2_neutral"} <= paired
     assert all((out / name).stat().st_size > 0 for name in ("table.md", "success.png", "paired.png"))
     with initialize_config_dir(version_base="1.3", config_dir=str(ROOT / "configs")):
         cfg = to_object(compose(config_name="config", overrides=["env=test", *size, f"out={tmp_path / 'eval'}"]))

@@ -114,7 +114,8 @@ def time_paired(env, physics: BatchPhysics, steps: int) -> tuple[np.ndarray, np.
 
 def time_randomized(threads: int, num_envs: int, steps: int, warmup: int) -> dict:
     """Env steps/s with randomisation off and on, each on-step paired with an off-step right after it."""
-    envs = [make_env(env_config(threads, scenario), num_envs=num_envs, seed=0) for scenario in ("train", "train_randomized")]
+    envs = [make_env(env_config(threads, scenario), num_envs=num_envs, seed=0)
+            for scenario in ("train", "train_randomized")]
     tds = [env.reset() for env in envs]
     action = torch.tensor([[0.5] * envs[0].n + [0.5]] * num_envs)
     times = np.empty((2, steps))

@@ -87,9 +87,11 @@ class World:
             low, high = bounds
             u = self.rng.random((rows.size, self.values[name].shape[1]))
             # low * (high / low) ** u and low + (high - low) u give exactly low where high == low
-            self.values[name][rows] = low * (high / low) ** u if name in self.cfg.log_uniform else low + (high - low) * u
+            logarithmic = name in self.cfg.log_uniform
+            self.values[name][rows] = low * (high / low) ** u if logarithmic else low + (high - low) * u
         if self.cfg.lag is not None:
-            self.pneumatics.alpha = np.array([lag_alpha(lag, self.dt) for lag in self.values["lag"][:, 0]])[:, None, None]
+            alpha = [lag_alpha(lag, self.dt) for lag in self.values["lag"][:, 0]]
+            self.pneumatics.alpha = np.array(alpha)[:, None, None]
         if self.cfg.noise_std is not None:
             self.pneumatics.noise_std = self.values["noise_std"][:, :, None, None]
         for i in rows if self.models else ():
