@@ -72,6 +72,19 @@ def grid_values(folded: dict, lags: list[float], frictions: list[float], pick) -
     return np.array([[pick(by_world[(lag, mu)]) or (np.nan,) * 3 for mu in frictions] for lag in lags], dtype=float)
 
 
+def names_in(folded: dict, block: str) -> list[str]:
+    """The rows (``block="controllers"``) or paired differences (``"paired"``) any cell has, in the order met."""
+    return list(dict.fromkeys(name for c in folded["cells"] for name in c[block]))
+
+
+def reading(name: str, block: str):
+    """``pick(cell)`` for :func:`heatmaps`: (success, low, high) of row or paired difference ``name``, or None."""
+    def pick(cell):
+        m = cell[block].get(name)
+        return None if m is None else (m[MEASURE], *m["ci95"][MEASURE])
+    return pick
+
+
 def table(folded: dict, lags: list[float], frictions: list[float]) -> str:
     nominal = folded["nominal"]
     lines = [f"Robustness map: {folded['tests']} tasks per cell and row ({folded['scenario']}), seed {folded['seed']}"
@@ -82,24 +95,16 @@ def table(folded: dict, lags: list[float], frictions: list[float]) -> str:
              "docs/robustness.md)", ""]
     header = "| lag \\ friction | " + " | ".join(f"{mu:g}" for mu in frictions) + " |"
     rule = "|---" * (len(frictions) + 1) + "|"
-    names = list(dict.fromkeys(n for c in folded["cells"] for n in c["controllers"]))
-    by_world = {(c["lag"], c["friction"]): c for c in folded["cells"]}
-    for name in names:
-        lines += [f"{COLUMNS[MEASURE]}, {name} (95% interval over tests):", "", header, rule]
-        for lag in lags:
-            cells = [by_world[(lag, mu)]["controllers"].get(name) for mu in frictions]
-            lines.append(f"| {lag:g} | " + " | ".join(_cell(m[MEASURE], m["ci95"][MEASURE]) if m else "-"
-                                                     for m in cells) + " |")
-        lines.append("")
-    labels = list(dict.fromkeys(label for c in folded["cells"] for label in c["paired"]))
-    for label in labels:
-        lines += [f"Paired difference in {COLUMNS[MEASURE].lower()}, {label} (95% paired bootstrap interval, same "
-                  "tasks):", "", header, rule]
-        for lag in lags:
-            cells = [by_world[(lag, mu)]["paired"].get(label) for mu in frictions]
-            lines.append(f"| {lag:g} | " + " | ".join(_cell(p[MEASURE], p["ci95"][MEASURE]) if p else "-"
-                                                     for p in cells) + " |")
-        lines.append("")
+    titles = {"controllers": f"{COLUMNS[MEASURE]}, {{}} (95% interval over tests):",
+              "paired": f"Paired difference in {COLUMNS[MEASURE].lower()}, {{}} (95% paired bootstrap interval, same "
+                        "tasks):"}
+    for block, title in titles.items():
+        for name in names_in(folded, block):
+            values = grid_values(folded, lags, frictions, reading(name, block))
+            lines += [title.format(name), "", header, rule]
+            lines += [f"| {lag:g} | " + " | ".join(_cell(v[0], list(v[1:])) for v in row) + " |"
+                      for lag, row in zip(lags, values)]
+            lines.append("")
     return "\n".join(lines)
 
 
@@ -162,22 +167,13 @@ def main(cfg, raw):
     folded = fold(cells, env_cfg)
     write_text_atomic(json.dumps(folded, indent=2), out / "metrics.json")
     write_text_atomic(table(folded, lags, frictions), out / "table.md")
-    names = list(dict.fromkeys(n for c in folded["cells"] for n in c["controllers"]))
-    heatmaps(folded, lags, frictions, {name: _reading(name, "controllers") for name in names}, out / "success.png",
-             "Success rate", diverging=False)
-    pairs = [label for label in HEATMAP_PAIRS if any(label in c["paired"] for c in folded["cells"])]
+    rows = {name: reading(name, "controllers") for name in names_in(folded, "controllers")}
+    heatmaps(folded, lags, frictions, rows, out / "success.png", "Success rate", diverging=False)
+    pairs = [label for label in HEATMAP_PAIRS if label in names_in(folded, "paired")]
     if pairs:
-        heatmaps(folded, lags, frictions, {label: _reading(label, "paired") for label in pairs}, out / "paired.png",
+        heatmaps(folded, lags, frictions, {label: reading(label, "paired") for label in pairs}, out / "paired.png",
                  "Paired difference in success rate", diverging=True)
     print((out / "table.md").read_text(), end="")
-
-
-def _reading(name: str, block: str):
-    """``pick(cell)`` for :func:`heatmaps`: (success, low, high) of row or paired difference ``name``, or None."""
-    def pick(cell):
-        m = cell[block].get(name)
-        return None if m is None else (m[MEASURE], *m["ci95"][MEASURE])
-    return pick
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import asdict
 import subprocess
 import sys
 from pathlib import Path
@@ -171,6 +172,11 @@ def test_robustness_map_runs_a_2x2_grid_and_its_nominal_cell_is_evaluate(tmp_pat
     assert all((out / name).stat().st_size > 0 for name in ("table.md", "success.png", "paired.png"))
     with initialize_config_dir(version_base="1.3", config_dir=str(ROOT / "configs")):
         cfg = to_object(compose(config_name="config", overrides=["env=test", *size, f"out={tmp_path / 'eval'}"]))
+    from experiments.robustness import cell_env
+    from snakerl.training.rundir import flatten
+
+    changed = {k for k, v in flatten(asdict(cell_env(cfg.env, 0.15, 1.0))).items() if flatten(asdict(cfg.env))[k] != v}
+    assert changed == {"robot.pneumatics.lag", "robot.shell_friction"} and cell_env(cfg.env, 0.08, 0.3) == cfg.env
     evaluated = evaluate_run(cfg, cfg.env, run)
     cell = json.loads((out / "lag0.08_mu0.3" / "metrics.json").read_text())
     assert json.dumps(cell["controllers"]) == json.dumps(evaluated["controllers"])
