@@ -91,3 +91,6 @@ def test_a_bad_backend_is_one_line_naming_the_field_and_the_choices(env_config):
         env_config("train", "env.physics.backend=bullet")
     with pytest.raises(ConfigError, match=r"^env\.physics\.device='gpu' is invalid: allowed cpu\|cuda\|cuda:N$"):
         env_config("train", "env.physics.device=gpu")
+    with pytest.raises(ConfigError, match=r"^env\.randomize=\['link_mass'\] is invalid: allowed with env\.physics"):
+        env_config("train", "env.physics.backend=warp", "env.randomize.enabled=true", "env.randomize.shell_friction=null",
+                   "env.randomize.wheel_friction=null", "env.randomize.max_torque=null")

@@ -45,6 +45,11 @@ class BatchPhysics:
     def zero_readings(self, count: int) -> dict[str, np.ndarray]:
         return {name: np.zeros((count, sl.stop - sl.start)) for name, sl in self.snake.sensor_slices.items()}
 
+    def use_models(self, models: list[mujoco.MjModel]) -> None:
+        """Step snake i with ``models[i]``: a copy of the snake's model whose physical values differ (domain
+        randomisation, snakerl.env.randomize); its sizes must be the compiled model's."""
+        self._models = list(models)
+
     def reset(self, mask: np.ndarray) -> None:
         self.state[mask] = self.initial_state
 
@@ -101,7 +106,7 @@ class BatchPhysics:
         rows = np.flatnonzero(active)
         sub = BatchPhysics.__new__(BatchPhysics)
         sub.__dict__.update(self.__dict__)
-        sub.num_envs, sub._models, sub._buffers = len(rows), self._models[: len(rows)], None
+        sub.num_envs, sub._models, sub._buffers = len(rows), [self._models[i] for i in rows], None
         sub.state, sub.obstacles = self.state[rows], self.obstacles[rows]
         parts = sub.step(torque[rows]) if len(rows) else None
         outputs = (np.zeros((self.num_envs, self.snake.touch_slice.stop - self.snake.touch_slice.start)),
