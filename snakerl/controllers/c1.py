@@ -83,8 +83,9 @@ def reset_memory(td: TensorDictBase) -> tuple[torch.Tensor, ...]:
         raise KeyError(f"C1 reads its memory {', '.join(C1_MEMORY_KEYS)}: build its env with "
                        "snakerl.make_env(..., policy=policy), which adds the primer that sets them")
     is_init = td.get("is_init", None)
-    if is_init is None or not is_init.any():  # the common step: nothing to reset
+    if is_init is None:
         return memory
+    # no data-dependent shortcut (``if is_init.any()``): torch.export traces this for every step
     return tuple(torch.where(is_init, torch.full_like(value, RESET_MEMORY[key]), value)
                  for key, value in zip(C1_MEMORY_KEYS, memory))
 
