@@ -22,6 +22,7 @@ ACTUATIONS = ("cpg", "direct")
 PLAYERS = ("R2", "C1")
 DEVICES = ("cpu",)  # the env, the networks and the learners all run on the CPU
 RESUME = ("check", "force")
+EXPORT_FORMATS = ("onnx", "pt2")  # experiments/export.py: onnxruntime without torch, or a torch.export package
 MAX_TORQUE = 1.0  # N m: measured, 1 N m already makes 3.5% of random-action steps diverge, 5 N m half of them
 MAX_FRAMES_PER_BATCH = 2**20  # one batch is held in memory (about 1 kB a frame)
 MAX_NUM_ENVS = 4096
@@ -481,6 +482,8 @@ class Config:
     out: Optional[str] = None  # evaluate: metrics directory; record: the .rrd file
     steps: Optional[int] = None  # record: control steps to record
     resume: str = "check"  # train: "force" resumes a run directory whose recorded settings differ (run.json notes it)
+    format: Optional[str] = None  # export: onnx | pt2 (check=true: both when unset)
+    check: bool = False  # export: drive the env with the exported file beside the eager policy (docs/export.md)
 
     def __post_init__(self) -> None:
         _check(isinstance(self.stage, str) and self.stage.isidentifier(), "stage",
@@ -494,6 +497,8 @@ class Config:
             _integer("steps", self.steps, 1)
         for name in ("run_dir", "out"):
             _check(getattr(self, name) != "", name, "a path (or leave it unset)", getattr(self, name))
+        if self.format is not None:
+            _check(self.format in EXPORT_FORMATS, "format", "|".join(EXPORT_FORMATS), self.format)
 
 
 # configs/hydra/launcher/submitit_{local,slurm}.yaml share their names with hydra-submitit-launcher's schemas, so

@@ -122,7 +122,8 @@ def load_networks(controller: Controller, stage_dir: Path, names: list[str] | No
     for name in controller.networks if names is None else names:
         path = stage_dir / spec.file_of(controller.name, name)
         if not path.exists():
-            raise ConfigError(f"run_dir has no {path}: run the stage that writes it first (stage=pretrain etc.)")
+            raise ConfigError(f"run_dir has no {path}: allowed a run whose stage wrote it (run that stage first: "
+                              "stage=pretrain etc.)")
         state = load(path)
         if not isinstance(state, dict) or name not in state:
             raise CheckpointError(f"{path} holds no {name!r} state dict; allowed a networks file written by snakerl")

@@ -347,6 +347,11 @@ def stage_policy(stage_dir: Path, env_cfg: EnvConfig | None = None):
     :func:`snakerl.load_controller` returns. A plugin controller must be registered first (a config naming it,
     e.g. ``snakerl.compose(["controller=NAME"])`` with its YAML on Hydra's search path): nothing recorded in a
     run directory is imported."""
+    return stage_setup(stage_dir, env_cfg)[0]
+
+
+def stage_setup(stage_dir: Path, env_cfg: EnvConfig | None = None):
+    """:func:`stage_policy` with the env config it acts in and its row's name: (policy, env config, row)."""
     from snakerl import compose
     from snakerl.controllers import Deterministic
 
@@ -376,7 +381,7 @@ def stage_policy(stage_dir: Path, env_cfg: EnvConfig | None = None):
     controller_cfg = as_controller(cfg.controller, case.kind)
     controller = build_controller(controller_cfg, env_cfg)
     load_networks(controller, stage_dir, list(case.networks) if case.networks else None)
-    return Deterministic(hold_r2_neutral(controller) if case.r2_neutral else controller.policy)
+    return Deterministic(hold_r2_neutral(controller) if case.r2_neutral else controller.policy), env_cfg, name
 
 
 def _override_value(value) -> str:

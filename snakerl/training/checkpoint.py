@@ -57,6 +57,10 @@ def write_text_atomic(text: str, path: Path) -> None:
     _write_atomic(path, lambda f: f.write(text), "w")
 
 
+def write_bytes_atomic(data: bytes, path: Path) -> None:
+    _write_atomic(path, lambda f: f.write(data), "wb")
+
+
 def remove_stale_temps(directory: Path) -> list[Path]:
     """Delete the temporary files that writes killed mid-way (SIGKILL skips their cleanup) left in ``directory``
     and its stage directories (one level down, links not followed): only files named as :func:`_write_atomic`

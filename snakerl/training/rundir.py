@@ -27,8 +27,8 @@ from snakerl.training.checkpoint import remove_stale_temps, write_text_atomic
 LOCK = "run.lock"
 RUN_INFO = "run.json"
 # Keys that do not change what training produces: where it runs, how evaluation is sized, what a script writes.
-IGNORED = ("run_dir", "stage", "device", "resume", "tests", "out", "steps", "budget.name", "budget.eval_tests",
-           "budget.eval_max_steps")
+IGNORED = ("run_dir", "stage", "device", "resume", "tests", "out", "steps", "format", "check", "budget.name",
+           "budget.eval_tests", "budget.eval_max_steps")
 IGNORED_SUFFIXES = (".num_threads",)  # MuJoCo threads step independent snakes: the same numbers on any count
 IGNORED_PREFIXES = ("logger.",)  # where the training scalars stream, not what they are
 # Settings retired from the core (docs/research_log.md, "Retired from the core"), each with the value today's code
