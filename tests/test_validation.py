@@ -80,6 +80,13 @@ CASES = [
                                                "run_dir={tmp}/never"], "controller._target_='no.such.spec'"),
     ("layout_unknown", "evaluate.py", ["run_dir={run}", "env.obstacles.layout=maze"], "env.obstacles.layout='maze'"),
     ("scenario_role_unknown", "train.py", [*TRAIN, "scenarios.train=nowhere", "run_dir={tmp}/never"], "env"),
+    ("export_format_unknown", "export.py", ["run_dir={run}", "stage=pretrain", "format=tflite"], "format='tflite'"),
+    ("export_run_dir_missing", "export.py", ["run_dir={tmp}/nowhere", "format=onnx"], "run_dir='{tmp}/nowhere'"),
+    ("export_stage_missing", "export.py", ["run_dir={run}", "stage=vanilla", "format=pt2"], "stage_dir="),
+    ("export_no_networks", "export.py", ["run_dir={used}", "stage=pretrain", "format=onnx"], "{used}/pretrain/c1.pt"),
+    ("export_c1_cut", "export.py", ["run_dir={c1_cut}", "stage=pretrain", "format=pt2"], "{c1_cut}/pretrain/c1.pt"),
+    ("export_out_suffix", "export.py", ["run_dir={run}", "stage=pretrain", "format=onnx", "out={tmp}/a.pt2"],
+     "out='{tmp}/a.pt2'"),
 ]
 SUBPROCESS = ("control_dt_inf",)
 
