@@ -25,6 +25,7 @@ from pathlib import Path
 
 from snakerl.cli import entry, output_dir, output_file, write_report
 from snakerl.config import EXPORT_FORMATS, ConfigError
+from snakerl.controllers import spec_of
 from snakerl.evaluation.runner import run_dirs, stage_setup
 from snakerl.export import TOLERANCE, closed_loop, export_policy, passed, stage_source
 from snakerl.machine import fingerprint
@@ -98,6 +99,7 @@ def main(cfg, raw) -> None:
     if not cfg.run_dir or not run.is_dir():
         raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed an existing run directory")
     stage = DEFAULT_STAGE if cfg.stage == "pipeline" else cfg.stage
+    spec_of(cfg.controller)  # registers a plugin controller the command line names (its train_<name> stage)
     if not cfg.check:
         print(export_one(cfg, run, stage))
     elif not check_runs(cfg, run, stage)["passed"]:

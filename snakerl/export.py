@@ -268,6 +268,6 @@ def closed_loop(paths: dict[str, Path], eager: TensorDictModuleBase, env_cfg: En
 def passed(result: dict) -> bool:
     """Every file's actions within ``TOLERANCE`` of the eager policy's, and its success rate's paired interval
     against the eager run holding 0."""
-    files = [r for name, r in result.items() if name != "eager"]
+    files = [r for name, r in result.items() if name in EXPORT_FORMATS]
     return all(r["max_abs_diff"]["action"] <= TOLERANCE and r["minus_eager"]["ci95"]["success_rate"][0] <= 0
                <= r["minus_eager"]["ci95"]["success_rate"][1] for r in files)
