@@ -7,10 +7,12 @@ physics_dt), for one snake.
 
 The process is pinned to one CPU (``--cpu``, default the first it may use), torch runs one thread and
 onnxruntime one intra-op thread. The inputs are the observations of a seeded test task driven by the eager
-policy (``--rollout`` steps, cycled); each timed step runs every backend once on the same input, in turn, so
-that another process's load hits all of them alike, and the CPG window on the step's action. Each call is timed
-alone with ``time.perf_counter_ns``. ``robot_step`` is the ONNX call plus the CPG window of the same step: what a
-robot without torch runs every control_dt. Prints a table and writes one JSON object (``--out``).
+policy (``--rollout`` steps, cycled). Each backend runs alone in blocks (run in turn, ``--blocks`` rounds, so that
+another process's load hits all of them alike; interleaving them call by call made each evict the others'
+caches and tripled onnxruntime's time), every call timed with ``time.perf_counter_ns``. In the ONNX blocks each
+call is followed by the CPG window on its action, what a robot without torch runs every control_dt:
+``robot_step`` is the two together. ``max_abs_action_diff_vs_eager``: each backend's actions on every recorded
+input against the eager policy's. Prints a table and writes one JSON object (``--out``).
 """
 
 from __future__ import annotations
@@ -81,8 +83,9 @@ def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run-dir", default="results/paper/seed0")
     parser.add_argument("--stage", default="fictitious_play")
-    parser.add_argument("--steps", type=int, default=5000, help="timed control steps (after --warmup)")
-    parser.add_argument("--warmup", type=int, default=200)
+    parser.add_argument("--steps", type=int, default=5000, help="timed calls per backend, over the blocks")
+    parser.add_argument("--warmup", type=int, default=100, help="untimed calls at the start of each block")
+    parser.add_argument("--blocks", type=int, default=10, help="rounds of one block per backend")
     parser.add_argument("--rollout", type=int, default=300, help="recorded observations, cycled")
     parser.add_argument("--cpu", type=int, default=None, help="the CPU to pin to (default: the first allowed)")
     parser.add_argument("--out", default=None, help="JSON file to write")
@@ -103,27 +106,32 @@ def main(argv: list[str]) -> None:
         steps, metadata, compile_s = backends(policy, env_cfg, stage_dir, row, Path(tmp), args.aoti)
         load_start = os.getloadavg()
         times: dict[str, list[int]] = {name: [] for name in (*steps, "cpg_window", "robot_step")}
-        for step in range(args.warmup + args.steps):
-            obs, feed = inputs[step % len(inputs)], feeds[step % len(feeds)]
-            record = step >= args.warmup
+        for block in range(args.blocks):  # each backend runs alone in its block, as it would on a robot
             for name, call in steps.items():
-                arg = feed if name == "onnx" else obs
-                start = time.perf_counter_ns()
-                action = call(arg)
-                if record:
-                    times[name].append(time.perf_counter_ns() - start)
-            action = np.asarray(action, dtype=np.float64)
-            if metadata["cpg"] is not None:
-                start = time.perf_counter_ns()
-                cpg_state, _ = cpg.rollout_numpy(cpg_state, action[:, :n], action[:, n:], substeps, dt)
-                if record:
-                    times["cpg_window"].append(time.perf_counter_ns() - start)
-                    times["robot_step"].append(times["onnx"][-1] + times["cpg_window"][-1])
+                robot = name == "onnx" and metadata["cpg"] is not None  # the robot's loop: the CPG window next
+                for step in range(args.warmup + args.steps // args.blocks):
+                    i = (block * args.steps + step) % len(inputs)
+                    start = time.perf_counter_ns()
+                    action = call(feeds[i] if name == "onnx" else inputs[i])
+                    mid = time.perf_counter_ns()
+                    if robot:
+                        cpg_state, _ = cpg.rollout_numpy(cpg_state, action[:, :n].astype(np.float64),
+                                                         action[:, n:].astype(np.float64), substeps, dt)
+                    end = time.perf_counter_ns()
+                    if step >= args.warmup:
+                        times[name].append(mid - start)
+                        if robot:
+                            times["cpg_window"].append(end - mid)
+                            times["robot_step"].append(end - start)
+        eager = [steps["eager"](obs) for obs in inputs]
+        agreement = {name: max(float(np.abs(np.asarray(call(feed if name == "onnx" else obs)) - want.numpy()).max())
+                               for obs, feed, want in zip(inputs, feeds, eager)) for name, call in steps.items()}
     figures = {name: percentiles(ns) for name, ns in times.items() if ns}
     result = {"command": " ".join(["python", *sys.argv]), "run_dir": args.run_dir, "stage": args.stage, "row": row,
               "batch": 1, "cpu_pinned": cpu, "torch_threads": torch.get_num_threads(), "onnxruntime_threads": 1,
               "cpg_window": {"substeps": substeps, "physics_dt": dt} if metadata["cpg"] else None,
               "target_p99_us": TARGET_P99_US, "latency": figures, "aoti_compile_s": compile_s,
+              "max_abs_action_diff_vs_eager": agreement,
               "meets_target": {name: f["p99_us"] <= TARGET_P99_US for name, f in figures.items()},
               "load_average": {"start": load_start, "end": os.getloadavg()}, "machine": fingerprint()}
     for name, f in figures.items():
