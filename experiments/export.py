@@ -27,7 +27,7 @@ from snakerl.cli import entry, output_dir, output_file, write_report
 from snakerl.config import EXPORT_FORMATS, ConfigError
 from snakerl.controllers import spec_of
 from snakerl.evaluation.runner import run_dirs, stage_setup
-from snakerl.export import TOLERANCE, closed_loop, export_policy, passed, stage_source
+from snakerl.export import TOLERANCE, closed_loop, export_policy, export_stage, passed, stage_source
 from snakerl.machine import fingerprint
 from snakerl.training.loop import RunStopped
 
@@ -44,8 +44,7 @@ def export_one(cfg, run: Path, stage: str) -> Path:
     out = output_file("out", cfg.out) if cfg.out else run / f"{stage}.{cfg.format}"
     if out.suffix != f".{cfg.format}":
         raise ConfigError(f"out={str(out)!r} is invalid: allowed a path ending in .{cfg.format} (format={cfg.format})")
-    policy, env_cfg, row = stage_setup(run / stage)
-    export_policy(policy, env_cfg, {cfg.format: out}, stage_source(run / stage, row))
+    row = export_stage(run / stage, {cfg.format: out})["source"]["row"]
     log.info("exported %s of %s (%s) to %s", stage, run, row, out)
     return out
 

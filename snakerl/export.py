@@ -43,6 +43,7 @@ def key_name(key) -> str:
 
 
 def name_key(name: str):
+    """The inverse of :func:`key_name`."""
     return tuple(name.split(".")) if "." in name else name
 
 
