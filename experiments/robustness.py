@@ -29,8 +29,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from snakerl.cli import entry, env_chosen, output_dir, scenario_envs  # noqa: E402
-from snakerl.config import ConfigError, EnvConfig  # noqa: E402
+from snakerl.cli import entry, env_chosen, run_and_out, scenario_envs  # noqa: E402
+from snakerl.config import EnvConfig  # noqa: E402
 from snakerl.evaluation.metrics import COLUMNS, METRICS, _cell  # noqa: E402
 from snakerl.evaluation.runner import evaluate_run  # noqa: E402
 from snakerl.machine import fingerprint  # noqa: E402
@@ -147,12 +147,7 @@ def heatmaps(folded: dict, lags: list[float], frictions: list[float], panels: di
 
 @entry
 def main(cfg, raw):
-    if not cfg.run_dir or not Path(cfg.run_dir).is_dir():
-        raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed an existing run or sweep directory")
-    if not cfg.out:
-        raise ConfigError("out=None is invalid: allowed a directory for the map")
-    out = output_dir("out", cfg.out)
-    run_dir = Path(cfg.run_dir)
+    run_dir, out = run_and_out(cfg, "map", sweeps=True)
     env_cfg = cfg.env if env_chosen() else scenario_envs(cfg)["test"]
     lags, frictions = list(cfg.grid.lag), list(cfg.grid.friction)
     cells = []

@@ -17,9 +17,9 @@ from pathlib import Path
 from hydra import compose
 from hydra.core.hydra_config import HydraConfig
 
-from snakerl.cli import entry
+from snakerl.cli import entry, run_and_out
 from snakerl.training.checkpoint import write_text_atomic
-from snakerl.config import ConfigError, to_object
+from snakerl.config import to_object
 from snakerl.evaluation.metrics import COLUMNS, METRICS
 from snakerl.evaluation.runner import PAPER_ROWS, evaluate_run
 
@@ -55,11 +55,7 @@ def fold(results: dict[str, dict], tests: int, seed: int) -> str:
 
 @entry
 def main(cfg, raw):
-    if not cfg.run_dir or not Path(cfg.run_dir).is_dir():
-        raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed an existing run directory")
-    if not cfg.out:
-        raise ConfigError("out=None is invalid: allowed a directory for the settings' results")
-    out = Path(cfg.out)
+    _, out = run_and_out(cfg, "settings' results")
     results = {}
     for name, overrides in SETTINGS.items():
         results[name] = evaluate_run(replace(cfg, out=str(out / name)), setting_env(overrides), Path(cfg.run_dir),

@@ -151,11 +151,14 @@ def output_dir(name: str, value: str) -> Path:
     return Path(value)
 
 
-def pair_run_and_out(cfg: Config, table: str) -> tuple[Path, Path]:
-    """``run_dir`` checked to hold a fictitious_play stage and ``out`` created for ``table``, before any work."""
-    run = Path(cfg.run_dir or "")
-    if not (run / "fictitious_play").is_dir():
-        raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed a run directory with a fictitious_play stage")
+def run_and_out(cfg: Config, table: str, stage: str | None = None, sweeps: bool = False) -> tuple[Path, Path]:
+    """``run_dir`` checked (an existing run directory, or a sweep's with ``sweeps``, holding ``stage`` where given)
+    and ``out`` created for ``table``, before any work."""
+    run, kind = Path(cfg.run_dir or ""), "run or sweep directory" if sweeps else "run directory"
+    if stage and not (run / stage).is_dir():
+        raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed a {kind} with a {stage} stage")
+    if not cfg.run_dir or not run.is_dir():
+        raise ConfigError(f"run_dir={cfg.run_dir!r} is invalid: allowed an existing {kind}")
     if not cfg.out:
         raise ConfigError(f"out=None is invalid: allowed a directory for the {table}")
     return run, output_dir("out", cfg.out)

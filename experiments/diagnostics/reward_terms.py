@@ -19,7 +19,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 
 from snakerl import make_env
-from snakerl.cli import entry, pair_run_and_out, scenario_envs, write_report
+from snakerl.cli import entry, run_and_out, scenario_envs, write_report
 from snakerl.evaluation.runner import controller_policy
 
 TERMS = ("r_att", "r_rep", "r_goal", "reward")
@@ -36,7 +36,7 @@ def summarise_terms(steps: dict[str, np.ndarray], contact: np.ndarray) -> dict:
 
 @entry
 def main(cfg, raw):
-    run, out = pair_run_and_out(cfg, "reward-terms table")
+    run, out = run_and_out(cfg, "reward-terms table", "fictitious_play")
     env_cfg = scenario_envs(cfg)["train"]
     policy = controller_policy("obstacle_aware_ppoc_cpg", cfg, env_cfg, run)
     env = make_env(env_cfg, num_envs=cfg.tests or 32, seed=cfg.seed, policy=policy)
