@@ -58,7 +58,11 @@ def requeued_job_dir(pickle: Path) -> tuple[list[str], Path]:
 
 def test_submitit_sweep_writes_each_jobs_metrics_and_aggregates(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
-    run([sys.executable, TRAIN, "-m", "hydra/launcher=submitit_local", "budget=smoke", "seed=0,1"], tmp_path)
+    # What is under test is the launcher's plumbing, not the training: the smallest budget that runs every stage.
+    tiny = ["budget.num_envs=2", "budget.frames_per_batch=64", "budget.pretrain_frames=64", "budget.train_frames=64",
+            "budget.vanilla_frames=64", "algo.ppo.minibatch_size=64", "algo.fp.eval_frames=64",
+            "algo.fp.phase_budget_frames=[64,64]", "algo.fp.max_rounds=1", "budget.eval_max_steps=50"]
+    run([sys.executable, TRAIN, "-m", "hydra/launcher=submitit_local", "budget=smoke", *tiny, "seed=0,1"], tmp_path)
     (sweep,) = tmp_path.glob("multirun/*/*")  # Hydra's default sweep dir, relative to the working directory
     for job in ("0", "1"):
         metrics = json.loads((sweep / job / "metrics.json").read_text())
