@@ -130,7 +130,8 @@ def heatmaps(folded: dict, lags: list[float], frictions: list[float], panels: di
         for i, j in np.ndindex(value.shape):
             text = "-" if np.isnan(value[i, j]) else f"{value[i, j]:.2f}\n[{low[i, j]:.2f}, {high[i, j]:.2f}]"
             ax.text(j, i, text, ha="center", va="center", fontsize=7,
-                    color="black" if diverging or value[i, j] > 0.5 else "white")
+                    color="white" if (abs(value[i, j]) > 0.6 * norm["vmax"] if diverging else value[i, j] < 0.5)
+                    else "black")
         if nominal["lag"] in lags and nominal["friction"] in frictions:
             ax.add_patch(plt.Rectangle((frictions.index(nominal["friction"]) - 0.5, lags.index(nominal["lag"]) - 0.5),
                                        1, 1, fill=False, edgecolor="red", linewidth=2))
