@@ -1,0 +1,5 @@
+- run_dir=/work/wt-robust/results/paper
+- tests=50
+- seed=0
+- env.num_threads=1
+- out=/work/wt-robust/results/robustness/paper
