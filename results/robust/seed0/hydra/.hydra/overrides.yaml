@@ -1,0 +1,5 @@
+- seed=0
+- run_dir=results/robust/seed0
+- scenarios.free=free_randomized
+- scenarios.train=train_randomized
+- env.num_threads=1

@@ -1,0 +1,5 @@
+- seed=1
+- run_dir=results/robust/seed1
+- scenarios.free=free_randomized
+- scenarios.train=train_randomized
+- env.num_threads=1
