@@ -166,7 +166,7 @@ def export_stage(stage_dir: Path, outs: dict[str, Path]) -> dict:
 def check_pt2(path: Path) -> None:
     """Refuse a ``.pt2`` whose loading could run code. ``torch.export.load`` unpickles weights and constants
     flagged ``use_pickle``, custom and opaque objects, and retries a ``.pt`` member (the sample inputs) with
-    ``weights_only=False`` where the restricted unpickler refuses it: a file with none of these loads as data."""
+    the unrestricted unpickler where the restricted one refuses it: a file with none of these loads as data."""
     try:
         with zipfile.ZipFile(path) as archive:
             for name in archive.namelist():

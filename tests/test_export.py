@@ -120,7 +120,7 @@ def test_onnx_runs_without_torch(exported, recorded, tmp_path):
 @pytest.mark.parametrize("plant", ["pickled_weight", "pickled_sample_inputs"])
 def test_pt2_that_could_unpickle_is_refused(exported, tmp_path, plant):
     """torch.export.load would unpickle a payload flagged use_pickle, and retry a .pt member the restricted
-    unpickler refuses with weights_only=False: such a file is refused before torch.export.load sees it."""
+    unpickler refuses with the unrestricted one: such a file is refused before torch.export.load sees it."""
     bad = tmp_path / "bad.pt2"
     with zipfile.ZipFile(exported["pt2"]) as src, zipfile.ZipFile(bad, "w") as dst:
         for item in src.infolist():
