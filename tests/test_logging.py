@@ -129,6 +129,34 @@ def test_a_resumed_stage_logs_every_batch_once(tmp_path, env_config, monkeypatch
     assert (cut_dir / LOG_DIR / "scalars" / "C1" / "loss_objective.csv").read_text().count("\n") == 3
 
 
+def test_curves_csv_is_appended_under_the_header_the_stage_starts_with(tmp_path, env_config, caplog):
+    """The header lists every column before the first batch, and each batch appends one line under it."""
+    run, _ = trainer(tmp_path, env_config("free"))
+    header = (tmp_path / CURVES_CSV).read_text()
+    assert header.count("\n") == 1 and "C1/loss_option" in header and "option_usage/2" in header
+    with caplog.at_level("WARNING", logger="snakerl.training.curves"):
+        run.phase("pretrain", "C1", 2 * FRAMES)
+    assert not caplog.records  # every term of every row is a column
+    lines = (tmp_path / CURVES_CSV).read_text().splitlines(keepends=True)
+    assert lines[0] == header and len(lines) == 3
+
+
+@pytest.mark.parametrize("controller,player", [("ppoc_cpg", "C1"), ("contact_aware", "R2"),
+                                               ("vanilla_ppo", "vanilla")])
+def test_each_learner_declares_the_terms_its_update_reports(env_config, controller, player):
+    env_cfg = env_config("train" if controller == "contact_aware" else "free",
+                         *(["env.actuation=direct"] if controller == "vanilla_ppo" else []))
+    ctl = build_controller(ControllerConfig(name=controller, hidden=16, layers=2), env_cfg)
+    collector = make_collector(None, make_env(env_cfg, NUM_ENVS, seed=0, policy=ctl.policy), ctl.policy, FRAMES,
+                               FRAMES, 0)
+    batch = next(iter(collector))
+    collector.shutdown()
+    if player == "R2":  # R2's policy terms need triggered steps
+        batch["event"][:, ::2] = True
+    learner = make_learner(ctl, player, PPO)
+    assert sorted(learner.update(batch)) == sorted(learner.columns)
+
+
 def test_logger_none_writes_no_logs(tmp_path, env_config):
     run, _ = trainer(tmp_path, env_config("free"), LoggerConfig(name="none"))
     run.phase("pretrain", "C1", FRAMES)

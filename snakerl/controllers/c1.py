@@ -132,7 +132,7 @@ class OptionCriticC1(TensorDictModuleBase):
         # stale and C1 stayed on whichever K_f it held); beta itself, the loss and the deterministic rule are
         # unchanged
         self.min_termination = float(min_termination)
-        self.k = len(kf_options)
+        self.k = self.n_options = len(kf_options)  # n_options: the trainer logs each option's usage
         scale = input_scale(C1_IN_KEYS, c1_layout(n_links))
         self.actor = scaled_mlp(scale, self.k * n_links + 2 * self.k, hidden, layers)
         self.log_std = nn.Parameter(torch.full((self.k, n_links), float(init_log_std)))

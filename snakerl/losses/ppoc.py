@@ -33,6 +33,9 @@ def _masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
 
 
 class PPOCLoss(nn.Module):
+    out_keys = ["loss_objective", "loss_option", "loss_termination", "loss_entropy", "loss_critic", "entropy",
+                "option_entropy"]  # as torchrl's losses name what forward returns
+
     def __init__(self, c1: OptionCriticC1, cfg: PPOConfig):
         super().__init__()
         self.c1 = c1

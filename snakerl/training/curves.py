@@ -15,9 +15,10 @@ env steps, a resume being bit-identical).
 from __future__ import annotations
 
 import csv
-import os
 import io
+import logging
 import math
+import os
 from pathlib import Path
 
 import matplotlib
@@ -29,34 +30,36 @@ from torchrl.record.loggers import Logger, get_logger  # noqa: E402
 from snakerl.config import LoggerConfig  # noqa: E402
 from snakerl.training.checkpoint import write_text_atomic  # noqa: E402
 
+log = logging.getLogger(__name__)
+
 CURVES_CSV = "curves.csv"
 LOG_DIR = "logs"  # <stage>/logs/: the logger's files
 
 
 class Curves:
-    """One stage's curves, opened on the history a (resumed) trainer starts from."""
+    """One stage's curves, opened on the history a (resumed) trainer starts from.
 
-    def __init__(self, out_dir: Path, title: str, cfg: LoggerConfig, history: list[dict], frames: int,
-                 saved: dict | None):
+    ``columns`` (the batch metrics, the trainer's counters and every learner's terms) are curves.csv's header,
+    written when the stage starts, so each batch appends one line; a row's cell for a column it lacks is empty
+    (no episode ended, a player that did not learn in this phase). A term outside ``columns`` reaches the logger
+    only, with one warning."""
+
+    def __init__(self, out_dir: Path, title: str, cfg: LoggerConfig, columns: list[str], history: list[dict],
+                 frames: int, saved: dict | None):
         self.out_dir, self.title = Path(out_dir), title
-        self.columns: list[str] = []
-        if history:  # a resume: the rows a killed process appended after its checkpoint go
-            self._rewrite_csv(history)
+        self.columns = sorted(set(columns))
+        self._unlisted: set[str] = set()
+        self._write_csv(history)  # a resume: the rows a killed process appended after its checkpoint go
         self.cfg = cfg
         self.logger = open_logger(cfg, self.out_dir, frames, saved)
 
     def add(self, history: list[dict]) -> None:
         """The batch whose row ``history`` has just gained: one line of curves.csv and one step of the logger."""
         row = history[-1]
-        if not row.keys() <= set(self.columns):
-            # A CSV header cannot grow in place, and the columns are known only as they first appear: a learner's
-            # loss terms (torchrl's ClipPPOLoss reports more or fewer by version and settings) with the first batch
-            # of its phase, an option's usage with the first batch that chose it. Only then is the file rewritten.
-            self._rewrite_csv(history)
-        else:
-            fd = os.open(self.out_dir / CURVES_CSV, os.O_WRONLY | os.O_APPEND | os.O_NOFOLLOW)  # never through a link
-            with os.fdopen(fd, "a", newline="") as f:
-                csv.DictWriter(f, fieldnames=self.columns).writerow(row)
+        self._warn_unlisted(row)
+        fd = os.open(self.out_dir / CURVES_CSV, os.O_WRONLY | os.O_APPEND | os.O_NOFOLLOW)  # never through a link
+        with os.fdopen(fd, "a", newline="") as f:
+            csv.DictWriter(f, fieldnames=self.columns, extrasaction="ignore").writerow(row)
         if self.logger is not None:
             self.logger.log_metrics(scalars(row), step=int(row["frames"]))
 
@@ -74,13 +77,21 @@ class Curves:
         if self.logger is not None:
             self.logger.close()
 
-    def _rewrite_csv(self, history: list[dict]) -> None:
-        self.columns = sorted({k for row in history for k in row})
+    def _write_csv(self, history: list[dict]) -> None:
+        for row in history:
+            self._warn_unlisted(row)
         text = io.StringIO(newline="")
-        writer = csv.DictWriter(text, fieldnames=self.columns)
+        writer = csv.DictWriter(text, fieldnames=self.columns, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(history)
         write_text_atomic(text.getvalue(), self.out_dir / CURVES_CSV)
+
+    def _warn_unlisted(self, row: dict) -> None:
+        new = row.keys() - self.columns - self._unlisted
+        if new:
+            self._unlisted |= new
+            log.warning("%s: %s not among curves.csv's columns (a learner's term it does not declare): logged to "
+                        "the logger only", self.out_dir, ", ".join(sorted(new)))
 
 
 def scalars(row: dict) -> dict[str, float]:

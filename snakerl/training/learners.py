@@ -38,6 +38,15 @@ class Learner:
         self.gae.set_keys(value=value_key)
         self.params = params
         self.optimizer = torch.optim.Adam(params, lr=cfg.lr)
+        self.columns = [f"{name}/{term}" for term in self._terms()]  # what update reports: curves.csv's columns
+
+    def _terms(self) -> list[str]:
+        """The names of the terms :meth:`update` averages. torchrl's ``out_keys`` leaves out the explained
+        variance that ClipPPOLoss also reports."""
+        if self.actor_mask is not None:
+            return ["loss_objective", "loss_entropy", "loss_critic", "triggered_fraction"]
+        terms = list(self.loss.out_keys)
+        return terms + ["explained_variance"] if isinstance(self.loss, ClipPPOLoss) else terms
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         """One PPO update from ``batch``."""

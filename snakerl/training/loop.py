@@ -50,13 +50,24 @@ class RunStopped(RuntimeError):
     """Training cannot go on (non-finite loss or weights, diverging physics); the last good checkpoint is kept."""
 
 
-def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float) -> dict[str, float]:
+BATCH_COLUMNS = ("reward_mean", "episode_reward", "success_rate", "tasks_ended", "task_length_s", "jam_fraction",
+                 "event_fraction", "speed", EPISODE_RETURN, EPISODE_LENGTH)  # batch_metrics's, options aside
+TRAINER_COLUMNS = ("phase", "iteration", "frames", "level", "divergences")  # what the trainer adds to each row
+
+
+def option_columns(n_options: int) -> list[str]:
+    return [f"option_usage/{k}" for k in range(n_options)] + (["option_switch_rate"] if n_options else [])
+
+
+def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float, n_options: int = 0
+                  ) -> dict[str, float]:
     """What one collected batch says about the policy (rates over the tasks that ended in it).
 
     ``episode_reward`` estimates an episode's reward from every step of the batch, so each batch has one: it is
     what the stop rules and the phase values read. ``episode_return`` and ``episode_length`` are the measured
     means over the episodes that ended in the batch (collected under collectors.with_episode_stats), absent where
-    none did: at ``env.episode_steps`` 1000 and the paper's budget, an episode ends in one batch of eight."""
+    none did: at ``env.episode_steps`` 1000 and the paper's budget, an episode ends in one batch of eight.
+    A batch with options (C1's) reports the usage of each of ``n_options`` (default: up to the largest chosen)."""
     nxt = batch.get("next")
     reward = nxt.get("reward")
     goals = int(nxt.get("goal_reached").sum())
@@ -79,7 +90,7 @@ def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float) 
         out[EPISODE_LENGTH] = float(nxt.get(EPISODE_LENGTH)[episode_end].float().mean())
     if "option" in batch.keys():
         options = batch.get("option").flatten()
-        for k in range(int(options.max()) + 1):
+        for k in range(n_options or int(options.max()) + 1):
             out[f"option_usage/{k}"] = float((options == k).float().mean())
         out["option_switch_rate"] = float(batch.get("option_switched").float().mean())
     return out
@@ -154,8 +165,11 @@ class Trainer:
         torch.manual_seed(seed)
         path = self.run_dir / CHECKPOINT
         saved_logger = self._restore(path) if path.exists() else None
-        self.curves = Curves(self.run_dir, self.title, logger or LoggerConfig(), self.state.history, self.state.frames,
-                             saved_logger)
+        self.n_options = max((getattr(net, "n_options", 0) for net in controller.networks.values()), default=0)
+        columns = [*BATCH_COLUMNS, *option_columns(self.n_options), *TRAINER_COLUMNS,
+                   *(column for learner in learners.values() for column in learner.columns)]
+        self.curves = Curves(self.run_dir, self.title, logger or LoggerConfig(), columns, self.state.history,
+                             self.state.frames, saved_logger)
         commit = git_commit()
         if commit not in self.state.commits:
             self.state.commits.append(commit)
@@ -251,7 +265,7 @@ class Trainer:
 
     def _iteration(self, phase: str, batch: TensorDictBase, learner: Learner | None) -> dict:
         cfg = self.env.cfg
-        row = batch_metrics(batch, cfg.episode_steps, cfg.control_dt)
+        row = batch_metrics(batch, cfg.episode_steps, cfg.control_dt, self.n_options)
         self._check_physics(phase, batch.numel())
         if learner is not None:
             row.update(learner.update(batch))
