@@ -331,12 +331,6 @@ class EnvConfig:
     def __post_init__(self) -> None:
         for name in self.sensors:
             _check(name.isidentifier(), "env.sensors", "sensor names (letters, digits, _)", name)
-        physical = [n for n in ("shell_friction", "wheel_friction", "link_mass", "max_torque")
-                    if getattr(self.randomize, n) is not None]
-        _check(not (self.randomize.enabled and physical and self.physics.backend == "warp"), "env.randomize",
-               "with env.physics.backend=warp, null ranges for the per-snake model values " + "|".join(physical)
-               + " (the C engine's mujoco.rollout takes a model per snake; mujoco_warp's batch shares one)",
-               physical)
         _check(isinstance(self.scenario, str) and self.scenario.isidentifier(), "env.scenario",
                "the scenario's name (letters, digits, _)", self.scenario)
         _check(self.actuation in ACTUATIONS, "env.actuation", "|".join(ACTUATIONS), self.actuation)

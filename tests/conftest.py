@@ -90,12 +90,12 @@ def pytest_collection_modifyitems(items):
                                          stderr=open(TEST_HOME / "warm_warp.log", "w")))
 
 
-# The models tests/test_warp.py steps on warp: the train scenario's (parity, specs) and the free one's (training).
+# One window of tests/test_warp.py's parity scenario compiles the kernels of every model the file steps on warp
+# (they depend on neither the number of snakes nor the posts: docs/physics_backends.md).
 WARM_WARP = r"""
 from experiments.bench.warp_parity import run_parity
-from snakerl import compose, make_env
+from snakerl import compose
 run_parity(compose(["env=train"]).env, num_envs=4, steps=1)
-make_env(compose(["env=free", "env.physics.backend=warp"]).env, num_envs=2, seed=0).rollout(1)
 """
 _warming: list[subprocess.Popen] = []
 

@@ -1,9 +1,10 @@
 """The mujoco_warp backend (env.physics.backend=warp) on Warp's CPU device, against MuJoCo's C engine: qpos and
-touch signs (experiments/bench/warp_parity.py's scenario), divergences, the env's specs, a smoke training through
-the CLI, and the one-line error of a bad backend.
+touch signs (experiments/bench/warp_parity.py's scenario), divergences, the env's specs, per-snake model values
+(domain randomisation), a smoke training through the CLI, and the one-line error of a bad backend.
 
-Two sets of kernels serve the file (the train and free scenarios' models); they compile into Warp's kernel cache,
-which tests/conftest.py keeps across runs, and on a fresh machine start compiling beside the suite's other files."""
+One set of kernels serves the file (they depend on neither the number of snakes nor the posts); they compile into
+Warp's kernel cache, which tests/conftest.py keeps across runs, and on a fresh machine start compiling beside the
+suite's other files."""
 
 from __future__ import annotations
 
@@ -96,6 +97,36 @@ def test_a_bad_backend_is_one_line_naming_the_field_and_the_choices(env_config):
         env_config("train", "env.physics.backend=bullet")
     with pytest.raises(ConfigError, match=r"^env\.physics\.device='gpu' is invalid: allowed cpu\|cuda\|cuda:N$"):
         env_config("train", "env.physics.device=gpu")
-    with pytest.raises(ConfigError, match=r"^env\.randomize=\['link_mass'\] is invalid: allowed with env\.physics"):
-        env_config("train", "env.physics.backend=warp", "env.randomize.enabled=true", "env.randomize.shell_friction=null",
-                   "env.randomize.wheel_friction=null", "env.randomize.max_torque=null")
+
+
+
+@needs_warp
+def test_each_warp_world_steps_with_its_snake_s_drawn_model_values(env_config):
+    """Randomised frictions, link masses and torques on free snakes: each warp world keeps the C engine's snake
+    with the same draw (qpos within 1e-3 for 30 control steps), while the draws themselves move the snakes apart
+    by far more; a push reaches the warp state."""
+    from experiments.bench.warp_parity import wave
+
+    ranges = ["env.randomize.enabled=true", "env.randomize.shell_friction=[0.2,1.0]", "env.num_threads=1",
+              "env.randomize.wheel_friction=[0.5,1.5]", "env.randomize.link_mass=[0.5,1.5]",
+              "env.randomize.max_torque=[0.1,0.3]", "env.randomize.push_rate=10.0", "env.randomize.push_speed=[0.1,0.1]"]
+    engines = [make_env(env_config("free", *ranges, *backend), num_envs=4, seed=5)
+               for backend in ([], ["env.physics.backend=warp"])]
+    nominal = make_env(env_config("free"), num_envs=4, seed=5)
+    for env in (*engines, nominal):
+        env.reset()
+    c, w = (env.physics for env in engines)
+    assert np.ptp(engines[1].world.values["link_mass"], axis=0).min() > 0.1  # four different worlds
+    cfg = engines[0].cfg
+    for step in range(30):
+        torque = wave(step, 4, cfg.substeps, 4, cfg.physics_dt, cfg.robot.pneumatics.max_torque)
+        for physics in (c, w, nominal.physics):
+            physics.step(torque)
+        assert np.abs(c.qpos - w.qpos).max() < 1e-3, step
+    assert np.abs(nominal.physics.qpos - c.qpos).max() > 1e-2
+    start = w.qvel_slice.start
+    before = w.state[:, start:start + 2]
+    engines[1].world.push(np.zeros(4), np.array([True, True, False, False]))
+    kick = w.state[:, start:start + 2] - before
+    np.testing.assert_allclose(np.abs(kick[:2, 1]), 0.1, rtol=1e-5)
+    assert not kick[2:].any()

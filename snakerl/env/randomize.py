@@ -4,7 +4,7 @@ episode.
 What a draw sets, and where:
 
 - physical values, in the snake's own copy of the compiled model (``mujoco.rollout`` steps snake i with model
-  i): the rigid bodies' and wheels' friction against the posts (the posts carry 0 and MuJoCo takes the larger
+  i; mujoco_warp gets them as per-world rows of its batched model fields): the rigid bodies' and wheels' friction against the posts (the posts carry 0 and MuJoCo takes the larger
   coefficient, so the shell's is the snake-post friction), the ground's against the wheels (each wheel geom
   carries min(shell, ground), as snakerl.robot.builder sets it, so the ground's value rules the wheels'
   sliding), each soft link's mass and inertia (one scale per link, then ``mj_setConst`` recomputes what the
@@ -94,8 +94,10 @@ class World:
             self.pneumatics.alpha = np.array(alpha)[:, None, None]
         if self.cfg.noise_std is not None:
             self.pneumatics.noise_std = self.values["noise_std"][:, :, None, None]
-        for i in rows if self.models else ():
-            self._apply(i)
+        if self.models:
+            for i in rows:
+                self._apply(i)
+            self.physics.models_changed()
 
     def _apply(self, i: int) -> None:
         """Snake ``i``'s drawn physical values into its model copy."""
@@ -118,9 +120,13 @@ class World:
         hit = (self.rng.random(n) < self.cfg.push_rate * self.control_dt) & active
         side = np.where(self.rng.random(n) < 0.5, 1.0, -1.0)
         speed = side * self.values["push_speed"][:, 0]
+        if not hit.any():
+            return
         start = self.physics.qvel_slice.start  # the root free joint: linear velocity (world frame) first
-        self.physics.state[hit, start] -= speed[hit] * np.sin(heading[hit])
-        self.physics.state[hit, start + 1] += speed[hit] * np.cos(heading[hit])
+        state = self.physics.state  # warp's is a copy of the device's: written back whole
+        state[hit, start] -= speed[hit] * np.sin(heading[hit])
+        state[hit, start + 1] += speed[hit] * np.cos(heading[hit])
+        self.physics.state = state
 
     def sense(self, touch: np.ndarray) -> np.ndarray:
         """The touch readings [N, 4(n+1)] as the snakes' noisy sensors with a dead band report them."""

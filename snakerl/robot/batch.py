@@ -50,6 +50,9 @@ class BatchPhysics:
         randomisation, snakerl.env.randomize); its sizes must be the compiled model's."""
         self._models = list(models)
 
+    def models_changed(self) -> None:
+        """Nothing to do: every rollout reads the models as they are (mujoco_warp's batch copies them)."""
+
     def reset(self, mask: np.ndarray) -> None:
         self.state[mask] = self.initial_state
 

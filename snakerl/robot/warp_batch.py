@@ -26,6 +26,10 @@ log = logging.getLogger(__name__)
 
 WORLD_OVERFLOW = wp.constant(int(mjw.OverflowType.NEFC))  # one world's constraints overflowed: that world diverged
 POOL_OVERFLOW = int(mjw.OverflowType.ALL) & ~WORLD_OVERFLOW  # the shared contact pool overflowed: all worlds wrong
+# The model values a per-snake draw changes (snakerl.env.randomize: friction, link masses and inertias, the
+# actuators' gear) and those mj_setConst derives from them; mujoco_warp reads each as field[world % rows].
+PER_SNAKE_FIELDS = ("geom_friction", "body_mass", "body_inertia", "actuator_gear", "body_subtreemass",
+                    "body_invweight0", "dof_invweight0", "tendon_invweight0", "actuator_acc0")
 
 
 @wp.func
@@ -132,9 +136,26 @@ class WarpBatchPhysics:
             self._bad = wp.zeros(num_envs, dtype=int)
             d = self._d
             self._saved = tuple(wp.empty_like(a) for a in (d.qpos, d.qvel, d.qacc_warmstart, d.time))
+        self._models: list[mujoco.MjModel] = []
         self._ctrl: wp.array | None = None  # [K, N, nu], allocated for the first window's K
         self._graph = None  # the captured window (CUDA only), for self._ctrl's K
         self._warm = False  # CUDA: kernels load on the first (eager) window, before any capture
+
+    def use_models(self, models: list[mujoco.MjModel]) -> None:
+        """Step world i with the values of ``models[i]`` (as BatchPhysics.use_models): the PER_SNAKE_FIELDS get one
+        row per world, filled from the models by :meth:`models_changed`."""
+        self._models = list(models)
+        with wp.ScopedDevice(self.device):
+            for name in PER_SNAKE_FIELDS:
+                shared = getattr(self._m, name)
+                setattr(self._m, name, wp.empty((self.num_envs, *shared.shape[1:]), dtype=shared.dtype))
+        self._graph = None  # a captured window holds the shared arrays
+        self.models_changed()
+
+    def models_changed(self) -> None:
+        """Upload the models' per-snake values (after a draw changed them)."""
+        for name in PER_SNAKE_FIELDS if self._models else ():
+            getattr(self._m, name).assign(np.stack([getattr(m, name) for m in self._models]).astype(np.float32))
 
     # ------------------------------------------------------------------ state
     @property
