@@ -7,7 +7,8 @@
 Each stage runs in the scenario of its role (``scenarios.free``: pretrain, vanilla; ``scenarios.train``:
 fictitious play, the single players, ``stage=train``; ``scenarios.test``: evaluation) with the command line's
 env.* overrides applied to all of them. The run directory is locked while the run uses it, and a resume must
-use the settings recorded in its run.json (or resume=force).
+use the settings recorded in its run.json (or resume=force). ``stage=train`` may train a controller alone into a
+run whose other stages used another: its controller settings are recorded in ``train_<name>/controller.json``.
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ def main(cfg, raw):
     check(cfg, envs)
     path = run_dir(cfg)
     log.info("run directory: %s (Hydra's config and this log: %s)", path.resolve(), hydra_dir())
-    with claim(path, settings(raw, envs), force=cfg.resume == "force"):
+    own_stage = f"train_{cfg.controller.name}" if cfg.stage == "train" else None  # keeps its controller's settings
+    with claim(path, settings(raw, envs), force=cfg.resume == "force", own_stage=own_stage):
         run_stage(cfg, envs, path)
     log.info("done: %s", path.resolve())
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -25,18 +26,34 @@ def run(script: str, *args: str, env: dict | None = None) -> subprocess.Complete
     return done
 
 
-def test_a_controller_outside_the_package_trains_and_gets_a_row(tmp_path):
+def test_a_controller_outside_the_package_trains_and_gets_a_row(tmp_path, smoke_pipeline):
+    """Trained alone into a copy of the smoke pipeline's run (its own settings beside the stage), it is evaluated
+    beside the paper's rows and loads as a notebook would load it."""
+    import snakerl
+    from conftest import SMOKE_PIPELINE
+    from snakerl.controllers import CONTROLLERS
+
     plugin = [f"hydra.searchpath=[file://{PLUGINS / 'conf'}]", "controller=mlp_gaussian"]
     env = {"PYTHONPATH": os.pathsep.join([str(PLUGINS), str(ROOT)])}  # this checkout's snakerl, not an install's
-    run("train.py", "stage=train", f"run_dir={tmp_path / 'run'}", f"hydra.run.dir={tmp_path / 'h1'}", *SMOKE, *plugin,
-        env=env)
+    shutil.copytree(smoke_pipeline, tmp_path / "run", ignore=shutil.ignore_patterns("run.lock", "*.rrd"))
+    run("train.py", "stage=train", f"run_dir={tmp_path / 'run'}", f"hydra.run.dir={tmp_path / 'h1'}", *SMOKE,
+        *SMOKE_PIPELINE[1:], *plugin, "controller.params.hidden=24", env=env)
     stage = tmp_path / "run" / "train_mlp_gaussian"
     assert (stage / "mlp_gaussian.pt").is_file() and (stage / "curves.csv").is_file()
+    assert json.loads((stage / "controller.json").read_text())["config"]["controller"]["params"]["hidden"] == 24
     run("evaluate.py", f"run_dir={tmp_path / 'run'}", "tests=2", f"out={tmp_path / 'eval'}",
-        f"hydra.run.dir={tmp_path / 'h2'}", *SMOKE, *plugin, env=env)
+        f"hydra.run.dir={tmp_path / 'h2'}", *SMOKE, *plugin, "controller.params.hidden=24", env=env)
     metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text())
-    assert list(metrics["controllers"]) == ["mlp_gaussian"] and metrics["controllers"]["mlp_gaussian"]["tests"] == 2
+    assert {"obstacle_aware_ppoc_cpg", "mlp_gaussian"} <= set(metrics["controllers"])
+    assert metrics["controllers"]["mlp_gaussian"]["tests"] == 2
     assert "| mlp_gaussian (ours) |" in (tmp_path / "eval" / "table.md").read_text()
+    sys.path.insert(0, str(PLUGINS))
+    try:  # registered first, as a notebook would; built with its own hidden=24, not the run's paper controller's
+        CONTROLLERS.lookup("mlp_gaussian", "mlp_gaussian.spec", "controller._target_")
+        policy = snakerl.load_controller(stage)
+    finally:
+        sys.path.remove(str(PLUGINS))
+    assert "action" in policy(snakerl.make_env("train", num_envs=1, seed=0).reset()).keys()
 
 
 def test_an_unknown_controller_is_refused_naming_the_registered_ones(tmp_path):

@@ -87,6 +87,26 @@ def test_resume_with_other_settings_names_the_keys(tmp_path):
     assert forced["forced"] and forced["changed"] == {"budget.pretrain_frames": [512, 1024], "seed": [0, 1]}
 
 
+def test_a_controller_trained_alone_keeps_its_settings_beside_its_stage(tmp_path):
+    """stage=train into a run of another controller: the shared settings are checked against the run's run.json,
+    the controller's against its stage's controller.json."""
+    base = ("budget=smoke",)
+    check_settings(tmp_path, run_settings(*base, "stage=pipeline"), force=False)  # the paper's pipeline ran here
+    alone = run_settings(*base, "stage=train", "controller=ppoc_cpg", "controller.hidden=16")
+    with claim(tmp_path, alone, own_stage="train_ppoc_cpg"):
+        pass
+    own = json.loads((tmp_path / "train_ppoc_cpg" / "controller.json").read_text())["config"]
+    assert own == {"controller": alone["controller"]}
+    with pytest.raises(ConfigError, match=r"controller\.hidden \(16 -> 8\).*see its controller\.json"):
+        with claim(tmp_path, run_settings(*base, "stage=train", "controller=ppoc_cpg", "controller.hidden=8"),
+                   own_stage="train_ppoc_cpg"):
+            pass
+    with pytest.raises(ConfigError, match=r"seed \(0 -> 1\).*see its run\.json"):  # the shared ones still count
+        with claim(tmp_path, run_settings(*base, "stage=train", "controller=ppoc_cpg", "controller.hidden=16",
+                                          "seed=1"), own_stage="train_ppoc_cpg"):
+            pass
+
+
 def test_claim_cleans_temps_of_killed_writes_and_refuses_an_unreadable_record(tmp_path):
     stale = tmp_path / "pretrain" / ".checkpoint.pt.x1y2z3w4.tmp"
     stale.parent.mkdir()

@@ -38,7 +38,7 @@ from snakerl.machine import fingerprint
 from snakerl.controllers import CONTROLLERS as REGISTERED
 from snakerl.controllers import as_controller, build_controller, hold_r2_neutral, load_networks, spec_of
 from snakerl.training.checkpoint import write_text_atomic
-from snakerl.training.rundir import RETIRED, recorded_settings, schema_defaults, schema_key
+from snakerl.training.rundir import OWN_SETTINGS, RETIRED, recorded_settings, schema_defaults, schema_key
 
 log = logging.getLogger(__name__)
 
@@ -363,6 +363,9 @@ def stage_setup(stage_dir: Path, env_cfg: EnvConfig | None = None):
         raise ConfigError(f"stage_dir={str(stage_dir)!r} is invalid: allowed a trained stage directory "
                           f"({'|'.join(sorted({c.stage for c in ROWS.values()}))}|train_<controller>)")
     recorded = recorded_settings(stage_dir.parent) or {}
+    own = recorded_settings(stage_dir, OWN_SETTINGS)  # a controller trained alone beside the run's others
+    if own is not None:
+        recorded = {k: v for k, v in recorded.items() if not k.startswith("controller.")} | own
     known = schema_defaults()
     overrides = [f"{key}={_override_value(value)}" for key, value in recorded.items()
                  if key.startswith("controller.") and key in known and not key.startswith("controller._target_")]

@@ -26,6 +26,9 @@ from snakerl.training.checkpoint import remove_stale_temps, write_text_atomic
 
 LOCK = "run.lock"
 RUN_INFO = "run.json"
+# A controller trained alone (stage=train) beside a run's others keeps its own settings in its stage directory
+# (train_<name>/controller.json); the run's run.json holds the settings the stages share.
+OWN_SETTINGS = "controller.json"
 # Keys that do not change what training produces: where it runs, how evaluation is sized, what a script writes.
 IGNORED = ("run_dir", "stage", "device", "resume", "tests", "out", "steps", "format", "check", "budget.name",
            "budget.eval_tests", "budget.eval_max_steps")
@@ -104,10 +107,10 @@ def read_record(path: Path) -> dict:
     return info
 
 
-def recorded_settings(run_dir: Path) -> dict | None:
-    """The flat settings ``run_dir`` was last trained with: run.json's first start with every forced resume's
-    changes applied in order; None where there is no run.json."""
-    path = Path(run_dir) / RUN_INFO
+def recorded_settings(run_dir: Path, record: str = RUN_INFO) -> dict | None:
+    """The flat settings ``run_dir`` was last trained with: its record's (run.json's) first start with every forced
+    resume's changes applied in order; None where there is no such record."""
+    path = Path(run_dir) / record
     if not path.exists():
         return None
     info = read_record(path)
@@ -142,30 +145,42 @@ def lock(run_dir: Path) -> Iterator[None]:
         os.close(fd)  # closing the descriptor releases the lock
 
 
-def check_settings(run_dir: Path, current: dict, force: bool) -> None:
-    """Record ``current`` in a new run directory; in a used one, refuse (or, forced, note) differing settings."""
-    path = Path(run_dir) / RUN_INFO
+def check_settings(run_dir: Path, current: dict, force: bool, own: tuple[str, ...] = (),
+                   record: str = RUN_INFO) -> None:
+    """Record ``current`` in a new run directory's ``record``; in a used one, refuse (or, forced, note) differing
+    settings. The top-level keys ``own`` are a stage's own (recorded beside it) and not compared here."""
+    path = Path(run_dir) / record
     if not path.exists():
         write_text_atomic(json.dumps({"config": current, "resumes": []}, indent=2) + "\n", path)
         return
     info = read_record(path)
-    diff = differences(info["config"], current)
+    diff = differences({k: v for k, v in info["config"].items() if k not in own}, current)
     if not diff:
         return
     if not force:
         shown = ", ".join(f"{k} ({old!r} -> {new!r})" for k, (old, new) in list(diff.items())[:6])
         more = f" and {len(diff) - 6} more" if len(diff) > 6 else ""
         raise ConfigError(f"run_dir={str(run_dir)!r} was started with other settings: {shown}{more}; allowed the "
-                          "recorded settings (see its run.json), a new run_dir, or resume=force to go on anyway")
+                          f"recorded settings (see its {path.name}), a new run_dir, or resume=force to go on anyway")
     info.setdefault("resumes", []).append({"time": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "forced": True,
                                            "command": " ".join(["python", *sys.argv]), "changed": diff})
     write_text_atomic(json.dumps(info, indent=2) + "\n", path)
 
 
 @contextlib.contextmanager
-def claim(run_dir: Path, current: dict, force: bool = False) -> Iterator[None]:
-    """Lock ``run_dir``, clear the temporary files of killed writes and check the settings, before any work."""
+def claim(run_dir: Path, current: dict, force: bool = False, own_stage: str | None = None) -> Iterator[None]:
+    """Lock ``run_dir``, clear the temporary files of killed writes and check the settings, before any work.
+
+    With ``own_stage`` (stage=train's ``train_<name>``), the controller's settings are that stage's: checked
+    against its own record, so a controller can be trained alone into a run whose other stages used another."""
     with lock(run_dir):
         remove_stale_temps(run_dir)
-        check_settings(run_dir, current, force)
+        if own_stage is None:
+            check_settings(run_dir, current, force)
+        else:
+            shared = {k: v for k, v in current.items() if k != "controller"}
+            check_settings(run_dir, shared, force, own=("controller",))
+            stage_dir = Path(run_dir) / own_stage
+            stage_dir.mkdir(parents=True, exist_ok=True)
+            check_settings(stage_dir, {"controller": current["controller"]}, force, record=OWN_SETTINGS)
         yield
