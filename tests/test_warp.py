@@ -130,3 +130,27 @@ def test_each_warp_world_steps_with_its_snake_s_drawn_model_values(env_config):
     kick = w.state[:, start:start + 2] - before
     np.testing.assert_allclose(np.abs(kick[:2, 1]), 0.1, rtol=1e-5)
     assert not kick[2:].any()
+
+
+@needs_warp
+def test_the_cpg_and_pneumatics_on_the_device_follow_the_host_s(env_config, drive):
+    """The warp env makes each window's torques on the device: without pressure noise, and with a drawn lag per
+    snake, its snakes follow the C engine env's (host CPG and pneumatics, float64) for 30 control steps; with
+    noise, the same seed gives the same run and another seed another."""
+    quiet = ["env.robot.pneumatics.noise_std=0", "env.randomize.enabled=true", "env.randomize.lag=[0.04,0.25]",
+             "env.randomize.shell_friction=null", "env.randomize.wheel_friction=null",
+             "env.randomize.link_mass=null", "env.randomize.max_torque=null", "env.randomize.noise_std=null"]
+    action = torch.tensor([[0.7, 0.5, 0.4, 0.5, 0.5]] * 3)
+    runs = {}
+    for name, overrides in {"c": quiet, "warp": [*quiet, "env.physics.backend=warp"]}.items():
+        env = make_env(env_config("free", *overrides), num_envs=3, seed=2)
+        runs[name] = drive(env, action, 30)[1]
+    assert np.ptp(env.world.values["lag"]) > 0.02 and env.actuation is not None
+    for key, tol in (("cpg_output", 1e-5), ("curvature", 1e-3), ("head_position", 1e-4)):  # measured 1e-7, 3e-5, 4e-7
+        diff = (runs["c"][key] - runs["warp"][key]).abs().max()
+        assert diff < tol, (key, float(diff))
+    assert runs["c"]["head_position"][:, -1].sub(runs["c"]["head_position"][:, 0]).norm(dim=-1).min() > 0.01  # moving
+
+    noisy = [make_env(env_config("free", "env.physics.backend=warp"), num_envs=2, seed=s) for s in (4, 4, 5)]
+    heads = [drive(env, action[:2], 5)[1]["head_position"] for env in noisy]
+    assert torch.equal(heads[0], heads[1]) and not torch.equal(heads[0], heads[2])

@@ -3,7 +3,9 @@
 One step: the action (tonic inputs u^e for the n links and K_f, or n chamber commands when
 ``actuation: direct``) is held for ``control_dt``. The CPG output and the chamber torques for the whole
 window are computed first for all snakes in torch; then MuJoCo steps all snakes on a thread pool; then the
-sensors, the task rules and the APF reward are evaluated in numpy and written to the TensorDict.
+sensors, the task rules and the APF reward are evaluated in numpy and written to the TensorDict. On the warp
+backend the CPG and the pneumatics run on the Warp device inside the physics window instead (``DeviceActuation``);
+there ``cpg_state`` and ``pressure`` only hold the reset values the device starts from.
 
 Observations (Section III-B's zeta, by name), for n links:
 
@@ -102,6 +104,13 @@ class SnakeEnv(EnvBase):
             self.physics = BatchPhysics(self.snake, num_envs, cfg.num_threads)
         self.cpg = MatsuokaCPG(cfg.cpg, self.n)
         self.pneumatics = Pneumatics(cfg.robot.pneumatics, cfg.physics_dt)
+        self.actuation = None  # warp: the CPG and the pneumatics run on the device, inside the physics window
+        if cfg.physics.backend == "warp":
+            from snakerl.robot.warp_batch import DeviceActuation
+
+            self.actuation = DeviceActuation(cfg.cpg, self.pneumatics, cfg.physics_dt, num_envs, self.n,
+                                             use_cpg=cfg.actuation == "cpg")
+            self.physics.drive(self.actuation)
         self.world = World(cfg, self.snake, self.physics, self.pneumatics, num_envs)  # env.randomize
         self.radii = np.asarray(cfg.goal.accept_radii, dtype=np.float64)
         self.reward_terms = {name: (apf.REWARD_TERMS[name], weight) for name, weight in cfg.reward.terms.items()}
@@ -213,6 +222,8 @@ class SnakeEnv(EnvBase):
         count = int(mask.sum())
         self.cpg_state[torch.from_numpy(mask)] = self.cpg.initial_state(count, self.torch_rng)
         self.pressure[torch.from_numpy(mask)] = 0.0
+        if self.actuation is not None:
+            self.actuation.reset(mask, self._cpg[mask])
         qpos = self.physics.qpos
         self.position[mask] = qpos[mask, :2]
         self.heading[mask] = heading_of(qpos[mask])  # straight after a reset
@@ -240,40 +251,51 @@ class SnakeEnv(EnvBase):
         done = torch.zeros(self.num_envs, 1, dtype=torch.bool)
         return self._to_tensordict(out, done=done, terminated=done.clone(), truncated=done.clone())
 
-    def _window_torques(self, action: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Chamber torques [N, K, n] for the control window, plus (psi_end, u_e, kf), all float64 numpy.
+    def _inputs(self, action: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """The action as (u_e [N, n], K_f [N, 1], the chamber commands [N, n] or None), clipped to their ranges."""
+        act = action.detach().to(torch.float64).numpy()
+        if self.cfg.actuation == "cpg":  # np.minimum/maximum: np.clip's Python wrapper costs more than the maths
+            u_e = np.minimum(np.maximum(act[:, : self.n], 0.0), 1.0)
+            kf = np.minimum(np.maximum(act[:, self.n:], self.cfg.cpg.kf_min), self.cfg.cpg.kf_max)
+            return u_e, kf, None
+        return np.full((self.num_envs, self.n), 0.5), np.full((self.num_envs, 1), np.nan), \
+            np.minimum(np.maximum(act, -1.0), 1.0)
+
+    def _window_torques(self, u_e: np.ndarray, kf: np.ndarray, command: np.ndarray | None
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """Chamber torques [N, K, n] for the control window and the CPG's last output psi [N, n], float64 numpy.
 
         The CPG and the pneumatics run in numpy on the env's own state arrays (``cpg_state`` and ``pressure``
         are torch views of them), which is a fraction of torch's per-operation cost at these sizes.
         """
         k = self.cfg.substeps
-        act = action.detach().to(torch.float64).numpy()
-        if self.cfg.actuation == "cpg":  # np.minimum/maximum: np.clip's Python wrapper costs more than the maths
-            u_e = np.minimum(np.maximum(act[:, : self.n], 0.0), 1.0)
-            kf = np.minimum(np.maximum(act[:, self.n:], self.cfg.cpg.kf_min), self.cfg.cpg.kf_max)
+        if command is None:
             state, psi = self.cpg.rollout_numpy(self._cpg, u_e, kf, k, self.cfg.physics_dt)
             self._cpg[...] = state
-            command = self.cfg.cpg.output_gain * psi
+            commands = self.cfg.cpg.output_gain * psi
             psi_end = psi[:, -1]
         else:
-            u_e = np.full((self.num_envs, self.n), 0.5)
-            kf = np.full((self.num_envs, 1), np.nan)
-            command = np.broadcast_to(np.minimum(np.maximum(act, -1.0), 1.0)[:, None, :], (self.num_envs, k, self.n))
+            commands = np.broadcast_to(command[:, None, :], (self.num_envs, k, self.n))
             psi_end = np.zeros((self.num_envs, self.n))
-        pressure, torque = self.pneumatics.rollout_numpy(self._pressure, command, self.torch_rng)
+        pressure, torque = self.pneumatics.rollout_numpy(self._pressure, commands, self.torch_rng)
         self._pressure[...] = pressure
-        return torque, psi_end, u_e, kf
+        return torque, psi_end
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action")
         if not np.isfinite(action.detach().numpy()).all():  # numpy's check costs a tenth of torch's here
             raise ValueError("action contains NaN or inf: every entry must be finite")
-        torque, psi_end, u_e, kf = self._window_torques(action)
-        self.world.push(self.heading, ~self.held)
-        if self.held.any():
-            touch, com_velocity, curvature_rad = self.physics.step(torque, ~self.held)
+        u_e, kf, command = self._inputs(action)
+        active = ~self.held if self.held.any() else None
+        if self.actuation is not None:  # the window's torques are made on the device
+            seed = int(torch.randint(2**31 - 1, (), generator=self.torch_rng))
+            self.world.push(self.heading, ~self.held)
+            touch, com_velocity, curvature_rad, psi_end = self.physics.step_actuated(
+                self.cfg.substeps, u_e, kf, command, seed, active)
         else:
-            touch, com_velocity, curvature_rad = self.physics.step(torque)
+            torque, psi_end = self._window_torques(u_e, kf, command)
+            self.world.push(self.heading, ~self.held)
+            touch, com_velocity, curvature_rad = self.physics.step(torque, active)
         diverged = self.physics.diverged
         dt = self.cfg.control_dt
 

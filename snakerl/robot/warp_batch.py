@@ -93,6 +93,116 @@ def _settle(active: wp.array(dtype=int), qpos0: wp.array(dtype=float), limit: fl
         _restart(w, qpos0, qpos, qvel, warmstart, time)
 
 
+@wp.kernel
+def _cpg_substep(u_e: wp.array2d(dtype=float), kf: wp.array(dtype=float), x: wp.array3d(dtype=float),
+                 y: wp.array3d(dtype=float), a: float, b: float, tau_r: float, tau_a: float, w_head: float,
+                 w_tail: float, dt: float, x_new: wp.array3d(dtype=float), y_new: wp.array3d(dtype=float)):
+    """One Euler step of eq. (2) for oscillator i of world w (snakerl.cpg.matsuoka_window's operations), into the
+    ``*_new`` buffers: every oscillator reads its neighbours' state from before the step."""
+    w, i = wp.tid()
+    n = x.shape[2]
+    gain_r = (1.0 / (kf[w] * tau_r)) * dt
+    gain_a = (1.0 / (kf[w] * tau_a)) * dt
+    for j in range(2):  # the extensor (u_e) and the flexor (1 - u_e)
+        u = u_e[w, i]
+        if j == 1:
+            u = 1.0 - u_e[w, i]
+        inhibition = float(0.0)
+        if i > 0:
+            inhibition = inhibition + w_head * y[w, j, i - 1]
+        if i < n - 1:
+            inhibition = inhibition + w_tail * y[w, j, i + 1]
+        z = wp.max(x[w, j, i], 0.0)
+        z_other = wp.max(x[w, 1 - j, i], 0.0)
+        x_new[w, j, i] = x[w, j, i] + gain_r * (u - x[w, j, i] - a * z_other - b * y[w, j, i] - inhibition)
+        y_new[w, j, i] = y[w, j, i] + gain_a * (z - y[w, j, i])
+
+
+@wp.kernel
+def _pneumatics_substep(use_cpg: int, x_new: wp.array3d(dtype=float), y_new: wp.array3d(dtype=float),
+                        command_in: wp.array2d(dtype=float), gain: float, alpha: wp.array(dtype=float),
+                        noise_std: wp.array(dtype=float), saturation: float, max_torque: float,
+                        seed: wp.array(dtype=int), substep: int, x: wp.array3d(dtype=float),
+                        y: wp.array3d(dtype=float), pressure: wp.array3d(dtype=float), psi: wp.array2d(dtype=float),
+                        ctrl: wp.array2d(dtype=float)):
+    """Commit the CPG step, then chamber pressures and the torque of link i (snakerl.robot.pneumatics):
+    the command gain * psi clipped to [-1, 1] (or the held direct command), a first-order lag to each chamber's
+    target, Gaussian noise from Warp's generator, and the saturating tanh."""
+    w, i = wp.tid()
+    n = x.shape[2]
+    command = command_in[w, i]
+    if use_cpg != 0:
+        for j in range(2):
+            x[w, j, i] = x_new[w, j, i]
+            y[w, j, i] = y_new[w, j, i]
+        psi[w, i] = wp.max(x[w, 0, i], 0.0) - wp.max(x[w, 1, i], 0.0)
+        command = gain * psi[w, i]
+    command = wp.min(wp.max(command, -1.0), 1.0)
+    bend = float(0.0)
+    for j in range(2):  # the + chamber fills for a positive command, the - chamber for a negative one
+        target = wp.max(command, 0.0)
+        if j == 1:
+            target = wp.max(-command, 0.0)
+        pressure[w, j, i] = pressure[w, j, i] + alpha[w] * (target - pressure[w, j, i])
+        rng = wp.rand_init(seed[0], ((substep * x.shape[0] + w) * 2 + j) * n + i)
+        observed = wp.min(wp.max(pressure[w, j, i] + noise_std[w] * wp.randn(rng), 0.0), 1.0)
+        sign = 1.0
+        if j == 1:
+            sign = -1.0
+        bend = bend + sign * wp.tanh(saturation * observed) / wp.tanh(saturation)
+    ctrl[w, i] = max_torque * bend
+
+
+class DeviceActuation:
+    """The CPG window and the pneumatics of N snakes on the Warp device, inside the physics window: each physics
+    step's torques are computed where MuJoCo steps, so a control step uploads only the tonic inputs and K_f
+    [N, n + 1] (or the chamber commands) and brings back the CPG's last output with the sensors.
+
+    Written as Warp kernels (not torch) so that a GPU window stays one captured CUDA graph. The arithmetic is the
+    host's in float32; the pressure noise comes from Warp's generator, seeded anew each window from the env's
+    torch generator (so it is seeded, but not the host's stream)."""
+
+    def __init__(self, cpg_cfg, pneumatics, dt: float, num_envs: int, n: int, use_cpg: bool):
+        self.cpg_cfg, self.pneumatics, self.dt, self.use_cpg = cpg_cfg, pneumatics, dt, use_cpg
+        self.num_envs = num_envs
+        self.x, self.y = wp.zeros((num_envs, 2, n), dtype=float), wp.zeros((num_envs, 2, n), dtype=float)
+        self.x_new, self.y_new = wp.zeros_like(self.x), wp.zeros_like(self.y)
+        self.pressure = wp.zeros((num_envs, 2, n), dtype=float)
+        self.psi = wp.zeros((num_envs, n), dtype=float)
+        self.u_e, self.command = wp.zeros((num_envs, n), dtype=float), wp.zeros((num_envs, n), dtype=float)
+        self.kf = wp.ones(num_envs, dtype=float)
+        self.alpha, self.noise_std = wp.zeros(num_envs, dtype=float), wp.zeros(num_envs, dtype=float)
+        self.seed = wp.zeros(1, dtype=int)
+
+    def reset(self, mask: np.ndarray, cpg_state: np.ndarray) -> None:
+        """Snakes in ``mask`` start from CPG states [count, 4, n] and empty chambers."""
+        x, y, p = self.x.numpy(), self.y.numpy(), self.pressure.numpy()
+        x[mask], y[mask], p[mask] = cpg_state[:, :2], cpg_state[:, 2:], 0.0
+        self.x.assign(x), self.y.assign(y), self.pressure.assign(p)
+
+    def load(self, u_e: np.ndarray, kf: np.ndarray, command: np.ndarray | None, seed: int) -> None:
+        """This window's inputs, and the pneumatics' (possibly per-snake, snakerl.env.randomize) lag and noise."""
+        n = self.num_envs
+        self.u_e.assign(u_e.astype(np.float32))
+        self.kf.assign(kf.reshape(n).astype(np.float32))
+        if command is not None:
+            self.command.assign(command.astype(np.float32))
+        self.alpha.assign(np.broadcast_to(np.asarray(self.pneumatics.alpha, np.float32).reshape(-1), n))
+        self.noise_std.assign(np.broadcast_to(np.asarray(self.pneumatics.noise_std, np.float32).reshape(-1), n))
+        self.seed.assign(np.array([seed], dtype=np.int32))
+
+    def substep(self, k: int, ctrl: wp.array) -> None:
+        c, p = self.cpg_cfg, self.pneumatics.cfg
+        dims = self.psi.shape
+        if self.use_cpg:
+            wp.launch(_cpg_substep, dim=dims, inputs=[self.u_e, self.kf, self.x, self.y, c.a, c.b, c.tau_r, c.tau_a,
+                                                      c.w_head, c.w_tail, self.dt, self.x_new, self.y_new])
+        wp.launch(_pneumatics_substep, dim=dims,
+                  inputs=[int(self.use_cpg), self.x_new, self.y_new, self.command, c.output_gain, self.alpha,
+                          self.noise_std, p.saturation, p.max_torque, self.seed, k, self.x, self.y, self.pressure,
+                          self.psi, ctrl])
+
+
 class WarpBatchPhysics:
     """States and obstacle positions [N, n_obstacles, 3] of N snakes, as BatchPhysics, on mujoco_warp.
 
@@ -138,8 +248,9 @@ class WarpBatchPhysics:
             self._saved = tuple(wp.empty_like(a) for a in (d.qpos, d.qvel, d.qacc_warmstart, d.time))
         self._models: list[mujoco.MjModel] = []
         self._ctrl: wp.array | None = None  # [K, N, nu], allocated for the first window's K
-        self._graph = None  # the captured window (CUDA only), for self._ctrl's K
-        self._warm = False  # CUDA: kernels load on the first (eager) window, before any capture
+        self.actuation: DeviceActuation | None = None  # set by drive(): the torques are made on the device
+        self._graphs: dict = {}  # the captured windows (CUDA only), by (driven, K)
+        self._warm: set = set()  # CUDA: a window's kernels load on its first (eager) run, before any capture
 
     def use_models(self, models: list[mujoco.MjModel]) -> None:
         """Step world i with the values of ``models[i]`` (as BatchPhysics.use_models): the PER_SNAKE_FIELDS get one
@@ -149,7 +260,7 @@ class WarpBatchPhysics:
             for name in PER_SNAKE_FIELDS:
                 shared = getattr(self._m, name)
                 setattr(self._m, name, wp.empty((self.num_envs, *shared.shape[1:]), dtype=shared.dtype))
-        self._graph = None  # a captured window holds the shared arrays
+        self._graphs = {}  # a captured window holds the shared arrays
         self.models_changed()
 
     def models_changed(self) -> None:
@@ -189,12 +300,19 @@ class WarpBatchPhysics:
                           d.qpos, d.qvel, d.qacc_warmstart, d.time])
 
     # ------------------------------------------------------------------ stepping
-    def _window(self) -> None:
+    def drive(self, actuation: DeviceActuation) -> None:
+        """Make each window's torques on the device with ``actuation`` (:meth:`step_actuated`)."""
+        self.actuation = actuation
+
+    def _window(self, k: int, driven: bool) -> None:
         """K steps on the device, accumulating every sensor's window mean into ``self._acc``."""
-        d, k = self._d, self._ctrl.shape[0]
+        d = self._d
         self._acc.zero_()
         for i in range(k):
-            wp.copy(d.ctrl, self._ctrl[i])
+            if driven:
+                self.actuation.substep(i, d.ctrl)
+            else:
+                wp.copy(d.ctrl, self._ctrl[i])
             mjw.step(self._m, d)
             wp.launch(_accumulate, dim=self._acc.shape, inputs=[d.sensordata, 1.0 / k, self._acc])
 
@@ -205,19 +323,34 @@ class WarpBatchPhysics:
 
         Every world steps; a snake left out of ``active`` gets its state back afterwards and reports zeros.
         """
-        d, k = self._d, torque.shape[1]
-        partial = active is not None and not np.all(active)
+        k = torque.shape[1]
         with wp.ScopedDevice(self.device):
             if self._ctrl is None or self._ctrl.shape[0] != k:
-                self._ctrl, self._graph = wp.zeros((k, self.num_envs, self.model.nu), dtype=float), None
+                self._ctrl = wp.zeros((k, self.num_envs, self.model.nu), dtype=float)
+                self._graphs.pop((False, k), None)
             self._ctrl.assign(np.ascontiguousarray(torque.transpose(1, 0, 2), dtype=np.float32))
+        return self._step(k, False, active)
+
+    def step_actuated(self, steps: int, u_e: np.ndarray, kf: np.ndarray, command: np.ndarray | None, seed: int,
+                      active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """As :meth:`step`, the window's ``steps`` torques made on the device from the tonic inputs u_e [N, n] and
+        K_f [N, 1] (or the chamber commands [N, n], held); also returns the CPG's last output psi [N, n]."""
+        with wp.ScopedDevice(self.device):
+            self.actuation.load(u_e, kf, command, seed)
+        out = self._step(steps, True, active)
+        return (*out, self.actuation.psi.numpy().astype(np.float64))
+
+    def _step(self, k: int, driven: bool, active: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        d = self._d
+        partial = active is not None and not np.all(active)
+        with wp.ScopedDevice(self.device):
             if self.snake.n_obstacles:
                 d.mocap_pos.assign(self.obstacles.astype(np.float32))
             self._active.assign(np.ones(self.num_envs, np.int32) if not partial else active.astype(np.int32))
             if partial:
                 for saved, now in zip(self._saved, (d.qpos, d.qvel, d.qacc_warmstart, d.time)):
                     wp.copy(saved, now)
-            self._run_window()
+            self._run_window(k, driven)
             wp.launch(_settle, dim=self.num_envs,
                       inputs=[self._active, self._qpos0, QVEL_LIMIT, *self._saved, self._acc, d.sensordata, d.overflow,
                               d.qpos, d.qvel, d.qacc_warmstart, d.time, self._bad])
@@ -235,13 +368,13 @@ class WarpBatchPhysics:
             out[quiet] = 0.0
         return touch, com_velocity, curvature
 
-    def _run_window(self) -> None:
-        if not (self.device.is_cuda and self._warm):
-            self._window()
-            self._warm = True
+    def _run_window(self, k: int, driven: bool) -> None:
+        if not (self.device.is_cuda and (driven, k) in self._warm):
+            self._window(k, driven)
+            self._warm.add((driven, k))
             return
-        if self._graph is None:
+        if (driven, k) not in self._graphs:
             with wp.ScopedCapture(device=self.device) as capture:
-                self._window()
-            self._graph = capture.graph
-        wp.capture_launch(self._graph)
+                self._window(k, driven)
+            self._graphs[driven, k] = capture.graph
+        wp.capture_launch(self._graphs[driven, k])
