@@ -8,9 +8,9 @@ wall time of one ``budget=paper`` fictitious-play stage; writes one JSON (with t
         algo.fp.phase_budget_frames=[16,16] algo.ppo.minibatch_size=16     # a smoke check on a CPU
 
 Env steps: ``SnakeEnv.step`` in the train scenario (posts) with a balanced open-loop CPG action, after
-``--warmup`` untimed steps (kernel loading, the CUDA graph's capture). Physics steps: the same windows' torques
-(recorded with ``record_physics_calls``) replayed through ``env.physics.step``, times K per window, times the
-snakes. ``--mujoco`` adds MuJoCo's C engine (``BatchPhysics``, ``--threads`` threads) at the same sizes.
+``--warmup`` untimed steps (kernel loading, the CUDA graph's capture); on warp the CPG and the pneumatics run on
+the device inside each window. Physics steps: as many windows of the host's torques for the same action, stepped
+through ``env.physics.step`` on from the env's state, times K per window, times the snakes. ``--mujoco`` adds MuJoCo's C engine (``BatchPhysics``, ``--threads`` threads) at the same sizes.
 
 The fictitious-play stage runs through the CLI in a fresh run directory, after a short pretraining that only
 provides its C1 (``budget.pretrain_frames=--fp-pretrain-frames``; the same settings otherwise, as the stage
@@ -44,7 +44,6 @@ def throughput(backend: str, device: str, num_envs: int, steps: int, warmup: int
     from torchrl.envs.utils import step_mdp
 
     from snakerl import make_env
-    from snakerl.robot.batch import record_physics_calls
 
     overrides = [f"env.physics.backend={backend}", f"env.physics.device={device}", f"env.num_threads={threads}"]
     start = time.perf_counter()
@@ -57,18 +56,19 @@ def throughput(backend: str, device: str, num_envs: int, steps: int, warmup: int
         td["action"] = action
         td = step_mdp(env.step(td))
     warm = time.perf_counter() - start
-    calls = record_physics_calls(env)
     start = time.perf_counter()
     for _ in range(steps):
         td["action"] = action
         td = step_mdp(env.step(td))
     env_seconds = time.perf_counter() - start
-    del env.physics.step
+    # the physics alone: windows of the host's torques for the same action, stepped on from the env's state (on
+    # warp the env makes its torques on the device, so there are none to record)
+    torques = [env._window_torques(*env._inputs(action))[0] for _ in range(steps)]
     start = time.perf_counter()
-    for _, _, torque in calls:
+    for torque in torques:
         env.physics.step(torque)
     physics_seconds = time.perf_counter() - start
-    k = calls[0][2].shape[1]
+    k = torques[0].shape[1]
     return {"backend": backend, "num_envs": num_envs, "build_s": round(built, 2), "warmup_s": round(warm, 2),
             "env_steps_per_s": round(num_envs * steps / env_seconds, 1),
             "physics_steps_per_s": round(num_envs * k * steps / physics_seconds, 1),
