@@ -178,7 +178,8 @@ class DeviceActuation:
         """Snakes in ``mask`` start from CPG states [count, 4, n] and empty chambers."""
         x, y, p = self.x.numpy(), self.y.numpy(), self.pressure.numpy()
         x[mask], y[mask], p[mask] = cpg_state[:, :2], cpg_state[:, 2:], 0.0
-        self.x.assign(x), self.y.assign(y), self.pressure.assign(p)
+        for device, host in ((self.x, x), (self.y, y), (self.pressure, p)):
+            device.assign(host)
 
     def load(self, u_e: np.ndarray, kf: np.ndarray, command: np.ndarray | None, seed: int) -> None:
         """This window's inputs, and the pneumatics' (possibly per-snake, snakerl.env.randomize) lag and noise."""
