@@ -12,6 +12,7 @@ last good checkpoint stays as it is.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import subprocess
@@ -96,9 +97,11 @@ def batch_metrics(batch: TensorDictBase, episode_steps: int, control_dt: float, 
     return out
 
 
+@functools.cache
 def git_commit() -> str:
-    """The commit of the code this process runs (read once, when training starts); "+uncommitted" when tracked
-    files outside results/ (which other runs may be writing) differ from it."""
+    """The commit of the code this process runs, read once, when its first stage starts (a pipeline's later stages
+    run the code loaded then, whatever the checkout has become); "+uncommitted" when tracked files outside
+    results/ (which other runs may be writing) differ from it."""
     here = Path(__file__).parent
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, cwd=here)
