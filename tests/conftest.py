@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import atexit
 import functools
-import importlib.util
 import json
 import os
 import pwd
@@ -78,35 +77,10 @@ SMOKE_PIPELINE = ("budget=smoke", "algo.fp.epsilon=0")  # epsilon 0: fictitious 
 
 def pytest_collection_modifyitems(items):
     """Under pytest-xdist (``--dist loadgroup``) a file's tests run on one worker, so its module fixtures are
-    built once, and every test that reads ``smoke_pipeline`` joins one group, so the session fixture is too.
-    In one process, Warp's kernels for tests/test_warp.py start compiling on the other core (:func:`warp_kernels`)."""
+    built once, and every test that reads ``smoke_pipeline`` joins one group, so the session fixture is too."""
     for item in items:
         shared = "smoke_pipeline" in getattr(item, "fixturenames", ())
         item.add_marker(pytest.mark.xdist_group("smoke_pipeline" if shared else item.path.stem))
-    if (any(item.path.name == "test_warp.py" for item in items) and "PYTEST_XDIST_WORKER" not in os.environ
-            and importlib.util.find_spec("mujoco_warp") is not None):
-        _warming.append(subprocess.Popen([sys.executable, "-c", WARM_WARP], cwd=Path(CONFIG_DIR).parent,
-                                         env={**os.environ, "OMP_NUM_THREADS": "1"}, stdout=subprocess.DEVNULL,
-                                         stderr=open(TEST_HOME / "warm_warp.log", "w")))
-
-
-# One window of tests/test_warp.py's parity scenario compiles the kernels of every model the file steps on warp
-# (they depend on neither the number of snakes nor the posts: docs/physics_backends.md).
-WARM_WARP = r"""
-from experiments.bench.warp_parity import run_parity
-from snakerl import compose
-run_parity(compose(["env=train"]).env, num_envs=4, steps=1)
-"""
-_warming: list[subprocess.Popen] = []
-
-
-@pytest.fixture(scope="session")
-def warp_kernels():
-    """Wait for the kernels compiling since collection (about 3 minutes of one core on a fresh machine, seconds
-    from Warp's cache), so that the suite's other files ran beside the compilation. Should it have failed, the
-    tests compile (and report) for themselves."""
-    for proc in _warming:
-        proc.wait(timeout=900)
 
 
 @pytest.fixture(scope="session")

@@ -2,9 +2,8 @@
 touch signs (experiments/bench/warp_parity.py's scenario), divergences, the env's specs, per-snake model values
 (domain randomisation), a smoke training through the CLI, and the one-line error of a bad backend.
 
-One set of kernels serves the file (they depend on neither the number of snakes nor the posts); they compile into
-Warp's kernel cache, which tests/conftest.py keeps across runs, and on a fresh machine start compiling beside the
-suite's other files."""
+One set of kernels serves the file (they depend on neither the number of snakes nor the posts); they compile once
+into Warp's kernel cache, which tests/conftest.py keeps across runs."""
 
 from __future__ import annotations
 
@@ -23,11 +22,6 @@ from test_pipeline import train
 needs_warp = pytest.mark.skipif(importlib.util.find_spec("mujoco_warp") is None,
                                 reason="mujoco_warp is not installed (pip install -e '.[warp]')")
 STEPS = 100  # control windows of 10 physics steps
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _compiled(warp_kernels):
-    """The kernels compiled beside the other test files (tests/conftest.py)."""
 
 
 @pytest.fixture(scope="module")
