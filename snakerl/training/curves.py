@@ -1,6 +1,7 @@
 """Learning curves of a stage: each batch's row appended to curves.csv and streamed through torchrl's logger
-(config group ``logger``: torchrl.record.loggers.get_logger), and at each checkpoint curves.png and curves.rrd
-drawn from the whole history.
+(config group ``logger``: torchrl.record.loggers.get_logger); curves.png and curves.rrd are drawn from the whole
+history when the stage ends, and at a checkpoint at most every ``REDRAW_S`` seconds (a live view of a long run: a
+draw costs a second or more, which at every checkpoint of a short run was most of its time).
 
 The logger writes under ``<stage>/logs/``: ``csv`` one file per scalar (``scalars/<name>.csv``, lines ``env
 steps,value``), ``tensorboard`` its event files, ``wandb`` the local files of the stage's W&B run (named after the
@@ -19,6 +20,7 @@ import io
 import logging
 import math
 import os
+import time
 from pathlib import Path
 
 import matplotlib
@@ -34,6 +36,7 @@ log = logging.getLogger(__name__)
 
 CURVES_CSV = "curves.csv"
 LOG_DIR = "logs"  # <stage>/logs/: the logger's files
+REDRAW_S = 300.0
 
 
 class Curves:
@@ -52,6 +55,7 @@ class Curves:
         self._write_csv(history)  # a resume: the rows a killed process appended after its checkpoint go
         self.cfg = cfg
         self.logger = open_logger(cfg, self.out_dir, frames, saved)
+        self._drawn_at = time.monotonic()
 
     def add(self, history: list[dict]) -> None:
         """The batch whose row ``history`` has just gained: one line of curves.csv and one step of the logger."""
@@ -67,11 +71,14 @@ class Curves:
         """The logger's state (flushed) for a checkpoint; None without a logger."""
         return None if self.logger is None else {"name": self.cfg.name, "state": self.logger.state_dict()}
 
-    def draw(self, history: list[dict]) -> None:
-        """curves.png and curves.rrd from the whole history: a picture and a recording are redrawn, not appended."""
-        if history:
+    def draw(self, history: list[dict], final: bool = False) -> None:
+        """curves.png and curves.rrd from the whole history (a picture and a recording are redrawn, not appended):
+        when the stage ends (``final``), else if ``REDRAW_S`` seconds have passed since the stage started or last
+        drew them."""
+        if history and (final or time.monotonic() - self._drawn_at >= REDRAW_S):
             _plot(history, self.out_dir / "curves.png", self.title)
             _rerun(history, self.out_dir / "curves.rrd")
+            self._drawn_at = time.monotonic()
 
     def close(self) -> None:
         if self.logger is not None:

@@ -211,7 +211,8 @@ class Trainer:
         write_run_info(self.run_dir, self.seed, self.state)
 
     def close(self) -> None:
-        """Close the logger (a W&B run ends here, so the next stage's can start)."""
+        """Draw the stage's curves and close the logger (a W&B run ends here, so the next stage's can start)."""
+        self.curves.draw(self.state.history, final=True)
         self.curves.close()
 
     # ------------------------------------------------------------------ phases
