@@ -13,14 +13,19 @@ this is the axis). Each cell is one :func:`~snakerl.evaluation.runner.evaluate_r
 intervals and the runner's paired differences on the same tasks), written to ``<out>/<cell>/``; ``<out>`` gets
 ``metrics.json`` and ``table.md`` folding the cells (with each cell's wall and CPU seconds), ``success.png`` (a
 success-rate heatmap per row) and ``paired.png`` (the paired success differences of ``HEATMAP_PAIRS``).
+
+A map killed part way resumes: the same command keeps each cell whose ``cell.json`` holds the same key (the
+settings but ``out``, ``run_dir``, ``env.num_threads`` and the grid, the cell's world and the bytes of every network
+under the run directory) and evaluates the others; each cell records the commit that evaluated it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import matplotlib
@@ -35,11 +40,16 @@ from snakerl.evaluation.metrics import COLUMNS, METRICS, _cell  # noqa: E402
 from snakerl.evaluation.runner import evaluate_run  # noqa: E402
 from snakerl.machine import fingerprint  # noqa: E402
 from snakerl.training.checkpoint import write_text_atomic  # noqa: E402
+from snakerl.training.loop import CHECKPOINT, git_commit  # noqa: E402
+from snakerl.training.rundir import flatten  # noqa: E402
 
 AXES = {"lag": "env.robot.pneumatics.lag", "friction": "env.robot.shell_friction"}
 HEATMAP_PAIRS = ("aware_minus_free", "aware_minus_single_player", "aware_minus_r2_neutral")
 MEASURE = "success_rate"  # what the heatmaps show
 DPI = 110
+CELL_RECORD = "cell.json"  # beside a cell's metrics.json: its key, commit and time, for a resumed map
+# not what a cell's numbers are: where they go, how many threads step the physics, the grid (the world is in the key)
+NOT_IN_KEY = ("out", "run_dir", "env.num_threads", "grid.")
 log = logging.getLogger(__name__)
 
 
@@ -54,6 +64,34 @@ def cell_name(lag: float, friction: float) -> str:
     return f"lag{lag:g}_mu{friction:g}"
 
 
+def cell_key(cfg, world: EnvConfig, run_dir: Path) -> str:
+    """What a cell's numbers depend on, hashed: the settings (but ``NOT_IN_KEY``), the cell's world and the bytes
+    of every network under ``run_dir`` (checkpoints aside)."""
+    settings = {k: v for k, v in flatten(asdict(cfg)).items() if not k.startswith(NOT_IN_KEY)}
+    networks = {str(p.relative_to(run_dir)): hashlib.sha256(p.read_bytes()).hexdigest()
+                for p in sorted(run_dir.rglob("*.pt")) if p.name != CHECKPOINT}
+    what = {"settings": settings, "world": flatten(asdict(world)), "networks": networks}
+    return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def evaluate_cell(cfg, world: EnvConfig, run_dir: Path, cell_dir: Path, lag: float, friction: float) -> dict:
+    """One cell: kept from an earlier map where its record holds the same key, else evaluated and recorded."""
+    key, record = cell_key(cfg, world, run_dir), cell_dir / CELL_RECORD
+    if record.is_file() and (cell_dir / "metrics.json").is_file():
+        kept = json.loads(record.read_text())
+        if kept.get("key") == key:
+            log.info("cell %s kept from the map that evaluated it at %s (same key)", cell_dir.name, kept["commit"])
+            return {"lag": lag, "friction": friction, "metrics": json.loads((cell_dir / "metrics.json").read_text()),
+                    **{k: kept[k] for k in ("wall_s", "cpu_s", "commit")}}
+    wall, cpu = time.perf_counter(), time.process_time()
+    metrics = evaluate_run(replace(cfg, out=str(cell_dir)), world, run_dir)
+    done = {"wall_s": round(time.perf_counter() - wall, 1), "cpu_s": round(time.process_time() - cpu, 1),
+            "commit": git_commit()}
+    log.info("cell %s took %.0f s (%.0f s of CPU)", cell_dir.name, done["wall_s"], done["cpu_s"])
+    write_text_atomic(json.dumps({"key": key, **done}, indent=2), record)
+    return {"lag": lag, "friction": friction, "metrics": metrics, **done}
+
+
 def fold(cells: list[dict], env_cfg: EnvConfig) -> dict:
     """The map's metrics.json: the grid, the nominal world and each cell's rows and paired differences."""
     first = cells[0]["metrics"]
@@ -62,7 +100,8 @@ def fold(cells: list[dict], env_cfg: EnvConfig) -> dict:
             "cells": [{"lag": c["lag"], "friction": c["friction"], "dir": cell_name(c["lag"], c["friction"]),
                        "controllers": {name: {k: m[k] for k in (*METRICS, "ci95", "tests", "failures")}
                                        for name, m in c["metrics"]["controllers"].items()},
-                       "paired": c["metrics"]["paired"], "wall_s": c["wall_s"], "cpu_s": c["cpu_s"]} for c in cells],
+                       "paired": c["metrics"]["paired"], "wall_s": c["wall_s"], "cpu_s": c["cpu_s"],
+                       "commit": c["commit"]} for c in cells],
             "machine": fingerprint()}
 
 
@@ -151,15 +190,8 @@ def main(cfg, raw):
     run_dir, out = run_and_out(cfg, "map", sweeps=True)
     env_cfg = cfg.env if env_chosen() else scenario_envs(cfg)["test"]
     lags, frictions = list(cfg.grid.lag), list(cfg.grid.friction)
-    cells = []
-    for lag in lags:
-        for friction in frictions:
-            wall, cpu = time.perf_counter(), time.process_time()
-            metrics = evaluate_run(replace(cfg, out=str(out / cell_name(lag, friction))),
-                                   cell_env(env_cfg, lag, friction), run_dir)
-            wall, cpu = round(time.perf_counter() - wall, 1), round(time.process_time() - cpu, 1)
-            log.info("cell %s took %.0f s (%.0f s of CPU)", cell_name(lag, friction), wall, cpu)
-            cells.append({"lag": lag, "friction": friction, "metrics": metrics, "wall_s": wall, "cpu_s": cpu})
+    cells = [evaluate_cell(cfg, cell_env(env_cfg, lag, friction), run_dir, out / cell_name(lag, friction),
+                           lag, friction) for lag in lags for friction in frictions]
     folded = fold(cells, env_cfg)
     write_text_atomic(json.dumps(folded, indent=2), out / "metrics.json")
     write_text_atomic(table(folded, lags, frictions), out / "table.md")

@@ -182,6 +182,41 @@ def test_robustness_map_runs_a_2x2_grid_and_its_nominal_cell_is_evaluate(tmp_pat
     assert json.dumps(cell["controllers"]) == json.dumps(evaluated["controllers"])
     assert json.dumps(cell["paired"]) == json.dumps(evaluated["paired"])
 
+    # a map killed in its last cell: the same command keeps the three cells done and evaluates the last again
+    (out / "lag0.15_mu1" / "cell.json").unlink()
+    (out / "metrics.json").unlink()
+    again = subprocess.run(done.args, cwd=ROOT, capture_output=True, text=True, timeout=300,
+                           env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert again.returncode == 0, again.stderr[-2000:]
+    said = again.stdout + again.stderr
+    assert said.count("kept from the map") == 3 and "cell lag0.15_mu1 took" in said, said[-2000:]
+    resumed = json.loads((out / "metrics.json").read_text())
+    for before, after in zip(folded["cells"], resumed["cells"]):
+        assert json.dumps([before["controllers"], before["paired"]]) == json.dumps([after["controllers"],
+                                                                                   after["paired"]])
+    assert [c["wall_s"] for c in resumed["cells"][:3]] == [c["wall_s"] for c in folded["cells"][:3]]
+
+
+def test_a_map_cell_s_key_is_what_its_numbers_depend_on(tmp_path):
+    """A kept cell needs the same settings, world and network bytes; where results go, the threads and the grid
+    do not count."""
+    from experiments.robustness import cell_env, cell_key
+
+    run = tmp_path / "run"
+    (run / "pretrain").mkdir(parents=True)
+    (run / "pretrain" / "c1.pt").write_bytes(b"weights")
+    (run / "pretrain" / "checkpoint.pt").write_bytes(b"optimiser state")
+    cfg = snakerl.compose(["env=test"])
+    key = cell_key(cfg, cfg.env, run)
+    same = snakerl.compose(["env=test", "out=elsewhere", "env.num_threads=2", "grid.lag=[0.3]"])
+    assert cell_key(same, cfg.env, run) == key
+    (run / "pretrain" / "checkpoint.pt").write_bytes(b"a later checkpoint")
+    assert cell_key(cfg, cfg.env, run) == key
+    assert cell_key(cfg, cell_env(cfg.env, 0.25, 0.3), run) != key
+    assert cell_key(snakerl.compose(["env=test", "tests=7"]), cfg.env, run) != key
+    (run / "pretrain" / "c1.pt").write_bytes(b"retrained")
+    assert cell_key(cfg, cfg.env, run) != key
+
 
 @pytest.mark.skipif(not (SEED0 / "fictitious_play" / "r2.pt").exists(), reason="needs the committed paper run")
 def test_the_friction_axis_is_the_posts_coefficient():
