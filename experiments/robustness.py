@@ -44,7 +44,7 @@ from snakerl.training.loop import CHECKPOINT, git_commit  # noqa: E402
 from snakerl.training.rundir import flatten  # noqa: E402
 
 AXES = {"lag": "env.robot.pneumatics.lag", "friction": "env.robot.shell_friction"}
-HEATMAP_PAIRS = ("aware_minus_free", "aware_minus_single_player", "aware_minus_r2_neutral")
+HEATMAP_PAIRS = ("aware_minus_free", "aware_minus_vanilla", "aware_minus_single_player", "aware_minus_r2_neutral")
 MEASURE = "success_rate"  # what the heatmaps show
 DPI = 110
 CELL_RECORD = "cell.json"  # beside a cell's metrics.json: its key, commit and time, for a resumed map

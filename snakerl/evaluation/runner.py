@@ -75,6 +75,7 @@ PAIRED = {
     "aware_minus_r2_neutral": ("obstacle_aware_ppoc_cpg", "obstacle_aware_r2_neutral"),
     "aware_minus_c1_only": ("obstacle_aware_ppoc_cpg", "obstacle_aware_c1_only"),
     "aware_minus_free": ("obstacle_aware_ppoc_cpg", "obstacle_free_ppoc_cpg"),
+    "aware_minus_vanilla": ("obstacle_aware_ppoc_cpg", "vanilla_ppo"),
     "aware_minus_single_player_damped": ("obstacle_aware_ppoc_cpg", "single_player_damped"),
 }
 
