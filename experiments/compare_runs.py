@@ -5,6 +5,7 @@
     python experiments/compare_runs.py --seeds results/paper
     python experiments/compare_runs.py --spread results/paper results/extra_seeds
     python experiments/compare_runs.py --pretrain results/paper results/c1_floor
+    python experiments/compare_runs.py --maps results/robustness/robust results/robustness/paper
 
 Reads each directory's ``metrics.json`` (written by ``evaluate.py``) and prints a markdown table: what each
 fictitious-play variant bought, in the terms issue "make R2 learn" is judged by. A difference the run did not
@@ -14,7 +15,10 @@ there and Algorithm 1's V^i (``fictitious_play/fictitious_play.json``). With ``-
 success rate per seed. With ``--spread``, every training seed of the runs given in one table, with the mean
 across seeds and its standard error. With ``--pretrain``, where each seed's C1 pretraining ended
 (``pretrain/curves.csv``; no evaluation needed): reward, speed and option use over the last 100k env steps, and
-when the curriculum reached its last accepting radius.
+when the curriculum reached its last accepting radius. With ``--maps``, two robustness maps (``robustness.py``'s
+metrics.json) cell by cell: the obstacle-aware pair's success in each, their difference (not paired: other
+networks, the same seeded tasks), each map's worst cell, and the first map's paired differences of the pair against
+the obstacle-free C1 and vanilla PPO with the cells where the interval lies above 0.
 """
 
 from __future__ import annotations
@@ -172,9 +176,49 @@ def pretrain_lines(runs: list[Path]) -> list[str]:
     return lines
 
 
+def _rate(m: dict | None) -> str:
+    if m is None:
+        return "-"
+    low, high = m["ci95"]["success_rate"]
+    return f"{m['success_rate']:+.3f} [{low:+.3f}, {high:+.3f}]" if min(low, high) < 0 else \
+        f"{m['success_rate']:.3f} [{low:.3f}, {high:.3f}]"
+
+
+def map_lines(maps: list[Path]) -> list[str]:
+    """Two robustness maps, the first against the second, cell by cell (see the module's docstring)."""
+    first, second = (json.loads((m / "metrics.json").read_text()) for m in maps)
+    other = {(c["lag"], c["friction"]): c["controllers"] for c in second["cells"]}
+    versus = ("aware_minus_free", "aware_minus_vanilla")
+    lines = [f"| lag (s) | friction | pair, `{maps[0]}` | pair, `{maps[1]}` | difference | "
+             + " | ".join(f"{label}, `{maps[0]}`" for label in versus) + " |", "|---" * 7 + "|"]
+    above = dict.fromkeys(versus, 0)
+    for cell in first["cells"]:
+        a, b = cell["controllers"].get(AWARE), other.get((cell["lag"], cell["friction"]), {}).get(AWARE)
+        cells = [f"{cell['lag']:g}", f"{cell['friction']:g}", _rate(a), _rate(b),
+                 f"{a['success_rate'] - b['success_rate']:+.3f}" if a and b else "-"]
+        for label in versus:
+            d = cell["paired"].get(label)
+            cells.append(_rate(d))
+            above[label] += d is not None and d["ci95"]["success_rate"][0] > 0
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    worst = []
+    for name, folded in zip(maps, (first, second)):
+        rates = [(c["controllers"][AWARE]["success_rate"], c["lag"], c["friction"]) for c in folded["cells"]
+                 if AWARE in c["controllers"]]
+        worst.append(min(rates))
+        lines.append(f"- `{name}`: worst cell {worst[-1][0]:.3f} (lag {worst[-1][1]:g} s, friction {worst[-1][2]:g}); "
+                     f"{sum(r >= 0.90 for r, _, _ in rates)} of {len(rates)} cells at 0.90 or above")
+    lines.append(f"- worst cells, first minus second: {worst[0][0] - worst[1][0]:+.3f}")
+    lines += [f"- `{maps[0]}`: {label}'s interval above 0 in {above[label]} of {len(first['cells'])} cells"
+              for label in versus]
+    return lines
+
+
 def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("runs", nargs="+", type=Path, help="evaluated run directories (each with metrics.json)")
+    parser.add_argument("runs", nargs="+", type=Path,
+                        help="evaluated run directories (each with metrics.json), or two maps with --maps")
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--training", action="store_true",
                       help="per seed: Fig. 8's curve ends and Algorithm 1's V^i instead of the evaluation table")
@@ -182,8 +226,15 @@ def main(argv: list[str]) -> None:
     mode.add_argument("--pretrain", action="store_true", help="where each seed's C1 pretraining ended instead")
     mode.add_argument("--spread", action="store_true",
                       help="every training seed of the runs given, with the mean and its standard error across seeds")
+    mode.add_argument("--maps", action="store_true", help="two robustness maps, the first against the second")
     args = parser.parse_args(argv)
     runs = args.runs
+    if args.maps:
+        if len(runs) != 2 or not all((m / "metrics.json").is_file() and
+                                     "cells" in json.loads((m / "metrics.json").read_text()) for m in runs):
+            parser.error("--maps: allowed two directories written by experiments/robustness.py")
+        print("\n".join(map_lines(runs)))
+        return
     if args.pretrain:
         lines = pretrain_lines(runs)
         if len(lines) == 2:

@@ -180,6 +180,28 @@ def test_compare_runs_prints_one_row_per_run(tmp_path):
     assert _run(sys.executable, "experiments/compare_runs.py", str(tmp_path / "none")).returncode == 2
 
 
+def test_compare_runs_maps_compares_two_maps_cell_by_cell(tmp_path):
+    def rate(value, low, high):
+        return {"success_rate": value, "ci95": {"success_rate": [low, high]}}
+
+    for name, rates in (("robust", (0.95, 0.92)), ("nominal", (0.94, 0.30))):
+        cells = [{"lag": lag, "friction": 0.3, "controllers": {"obstacle_aware_ppoc_cpg": rate(r, r - 0.05, r + 0.05)},
+                  "paired": {"aware_minus_free": rate(0.2, 0.1, 0.3), "aware_minus_vanilla": rate(0.0, -0.1, 0.1)}}
+                 for lag, r in zip((0.08, 0.25), rates)]
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "metrics.json").write_text(json.dumps({"cells": cells}))
+    done = _run(sys.executable, "experiments/compare_runs.py", "--maps", str(tmp_path / "robust"),
+                str(tmp_path / "nominal"))
+    assert done.returncode == 0, done.stderr
+    assert "| 0.25 | 0.3 | 0.920 [0.870, 0.970] | 0.300 [0.250, 0.350] | +0.620 | 0.200 [0.100, 0.300] | " \
+           "+0.000 [-0.100, +0.100] |" in done.stdout
+    assert "worst cell 0.920 (lag 0.25 s, friction 0.3); 2 of 2 cells at 0.90 or above" in done.stdout
+    assert "worst cells, first minus second: +0.620" in done.stdout
+    assert "aware_minus_free's interval above 0 in 2 of 2 cells" in done.stdout
+    assert "aware_minus_vanilla's interval above 0 in 0 of 2 cells" in done.stdout
+    assert _run(sys.executable, "experiments/compare_runs.py", "--maps", str(tmp_path / "robust")).returncode == 2
+
+
 def test_compare_runs_pretrain_reads_where_each_seeds_pretraining_ended(tmp_path):
     stage = tmp_path / "run" / "seed3" / "pretrain"
     stage.mkdir(parents=True)
