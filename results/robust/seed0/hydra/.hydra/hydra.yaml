@@ -136,18 +136,18 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /work/frozen
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /work/main/configs
+    - path: /work/frozen/configs
       schema: file
       provider: main
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/results/robust/seed0/hydra
+    output_dir: /work/frozen/results/robust/seed0/hydra
     choices:
       grid: default
       logger: csv
