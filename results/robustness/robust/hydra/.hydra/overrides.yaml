@@ -1,0 +1,5 @@
+- run_dir=/work/main/results/robust
+- tests=50
+- seed=0
+- env.num_threads=1
+- out=/work/main/results/robustness/robust

@@ -1,0 +1,6 @@
+- run_dir=/work/main/results/robust
+- tests=50
+- seed=0
+- env.num_threads=1
+- out=/work/main/results/robustness/robust
+- grid.lag=[0.08,0.15]
