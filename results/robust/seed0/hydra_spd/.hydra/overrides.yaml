@@ -1,0 +1,6 @@
+- stage=single_player_damped
+- seed=0
+- run_dir=results/robust/seed0
+- scenarios.free=free_randomized
+- scenarios.train=train_randomized
+- env.num_threads=1
