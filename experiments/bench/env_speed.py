@@ -31,6 +31,7 @@ pairs of the off step's time over the on step's (1: no cost).
 
     python experiments/bench/env_speed.py [--num-envs 1 8 32] [--steps 100] [--threads 1] [--train-batches 2]
     python experiments/bench/env_speed.py --randomize --skip env train eval --num-envs 32
+    python experiments/bench/env_speed.py --skip train eval --num-envs 32 --override env.robot.n_links=10
 """
 
 from __future__ import annotations
@@ -56,8 +57,8 @@ TARGETS = {"ratio_env_to_raw": 0.9, "realtime_per_core": 200.0, "thread_scaling_
            "eval_to_env_ratio": 0.9}
 
 
-def env_config(threads: int, scenario: str = "train"):
-    return full_config(threads, scenario).env
+def env_config(threads: int, scenario: str = "train", *overrides: str):
+    return full_config(threads, scenario, *overrides).env
 
 
 def full_config(threads: int, scenario: str = "train", *overrides: str):
@@ -112,9 +113,9 @@ def time_paired(env, physics: BatchPhysics, steps: int) -> tuple[np.ndarray, np.
     return env_t, raw_t
 
 
-def time_randomized(threads: int, num_envs: int, steps: int, warmup: int) -> dict:
+def time_randomized(threads: int, num_envs: int, steps: int, warmup: int, overrides: list[str]) -> dict:
     """Env steps/s with randomisation off and on, each on-step paired with an off-step right after it."""
-    envs = [make_env(env_config(threads, scenario), num_envs=num_envs, seed=0)
+    envs = [make_env(env_config(threads, scenario, *overrides), num_envs=num_envs, seed=0)
             for scenario in ("train", "train_randomized")]
     tds = [env.reset() for env in envs]
     action = torch.tensor([[0.5] * envs[0].n + [0.5]] * num_envs)
@@ -132,14 +133,14 @@ def time_randomized(threads: int, num_envs: int, steps: int, warmup: int) -> dic
             "num_envs": num_envs, "steps": steps, "threads": threads}
 
 
-def time_training(threads: int, batches: int, repeats: int) -> dict:
+def time_training(threads: int, batches: int, repeats: int, overrides: list[str]) -> dict:
     """Env steps/s of collecting only and of collecting + learning (C1, PPOC), same collector set-up."""
     from snakerl.controllers import build_controller
     from snakerl.training.collectors import make_collector
     from snakerl.training.learners import make_learner
     from snakerl.training.loop import batch_metrics
 
-    cfg: Config = full_config(threads, "free", "controller=ppoc_cpg")
+    cfg: Config = full_config(threads, "free", "controller=ppoc_cpg", *overrides)
     budget, env_cfg = cfg.budget, cfg.env
     torch.manual_seed(0)
     controller = build_controller(cfg.controller, env_cfg)
@@ -179,14 +180,14 @@ def time_training(threads: int, batches: int, repeats: int) -> dict:
             "minibatch_size": cfg.algo.ppo.minibatch_size, "batches": batches, "threads": threads}
 
 
-def time_evaluation(threads: int, tests: int, max_steps: int, repeats: int) -> dict:
+def time_evaluation(threads: int, tests: int, max_steps: int, repeats: int, overrides: list[str]) -> dict:
     """Env steps/s of run_tests (evaluation's test loop) and of plain stepping of the same batch."""
     from dataclasses import replace
 
     from snakerl.evaluation.runner import run_tests
     from snakerl.controllers import build_controller
 
-    cfg: Config = full_config(threads, "test")
+    cfg: Config = full_config(threads, "test", *overrides)
     torch.manual_seed(0)
     policy = build_controller(cfg.controller, cfg.env).policy
     env = make_env(replace(cfg.env, episode_steps=max_steps + 1), num_envs=tests, seed=0)
@@ -217,10 +218,12 @@ def main() -> None:
     parser.add_argument("--eval-steps", type=int, default=200)
     parser.add_argument("--skip", nargs="*", default=[], choices=["env", "train", "eval"])
     parser.add_argument("--randomize", action="store_true", help="also time the env with env.randomize on vs off")
+    parser.add_argument("--override", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="config overrides for every timing, e.g. env.robot.n_links=10")
     args = parser.parse_args()
     torch.set_num_threads(1)
 
-    cfg = env_config(args.threads)
+    cfg = env_config(args.threads, "train", *args.override)
     control_dt = cfg.control_dt
     largest = max(args.num_envs)
     results, scaling = {}, {}
@@ -261,13 +264,13 @@ def main() -> None:
         scaling = {"paired": float(np.median(pairs)), "block": block_scaling[1] / block_scaling[2]}
     training = evaluation = randomized = None
     if args.randomize:
-        randomized = time_randomized(args.threads, largest, args.repeats * args.steps, args.warmup)
+        randomized = time_randomized(args.threads, largest, args.repeats * args.steps, args.warmup, args.override)
         print(f"randomize: {randomized}", flush=True)
     if "train" not in args.skip:
-        training = time_training(args.train_threads, args.train_batches, 2)
+        training = time_training(args.train_threads, args.train_batches, 2, args.override)
         print(f"training: {training}", flush=True)
     if "eval" not in args.skip:
-        evaluation = time_evaluation(args.train_threads, args.eval_tests, args.eval_steps, 3)
+        evaluation = time_evaluation(args.train_threads, args.eval_tests, args.eval_steps, 3, args.override)
         print(f"evaluation: {evaluation}", flush=True)
     summary = {
         "ratio_env_to_raw": results[largest]["ratio"] if results else None,
@@ -283,6 +286,7 @@ def main() -> None:
         "num_envs": {str(n): r for n, r in results.items()},
         "threads": args.threads,
         "steps": args.steps,
+        "overrides": args.override,
         "cpu_count": os.cpu_count(),
         "machine": fingerprint(),  # MuJoCo's speed differs from one CPU model to the next
         "load_avg_1min": round(os.getloadavg()[0], 2),  # other work on the machine skews every figure
