@@ -15,8 +15,10 @@ intervals and the runner's paired differences on the same tasks), written to ``<
 success-rate heatmap per row) and ``paired.png`` (the paired success differences of ``HEATMAP_PAIRS``).
 
 A map killed part way resumes: the same command keeps each cell whose ``cell.json`` holds the same key (the
-settings but ``out``, ``run_dir``, ``env.num_threads`` and the grid, the cell's world and the bytes of every network
-under the run directory) and evaluates the others; each cell records the commit that evaluated it.
+settings but ``out``, ``run_dir``, ``versus``, ``env.num_threads`` and the grid, the cell's world and the bytes of
+every network under the run directory and under ``versus``) and evaluates the others; each cell records the commit
+that evaluated it. ``versus=RUN`` compares another run's paper rows in every cell, task by task
+(docs/evaluation.md).
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ MEASURE = "success_rate"  # what the heatmaps show
 DPI = 110
 CELL_RECORD = "cell.json"  # beside a cell's metrics.json: its key, commit and time, for a resumed map
 # not what a cell's numbers are: where they go, how many threads step the physics, the grid (the world is in the key)
-NOT_IN_KEY = ("out", "run_dir", "env.num_threads", "grid.")
+NOT_IN_KEY = ("out", "run_dir", "versus", "env.num_threads", "grid.")
 log = logging.getLogger(__name__)
 
 
@@ -66,10 +68,11 @@ def cell_name(lag: float, friction: float) -> str:
 
 def cell_key(cfg, world: EnvConfig, run_dir: Path) -> str:
     """What a cell's numbers depend on, hashed: the settings (but ``NOT_IN_KEY``), the cell's world and the bytes
-    of every network under ``run_dir`` (checkpoints aside)."""
+    of every network under ``run_dir`` and under ``versus`` (checkpoints aside)."""
     settings = {k: v for k, v in flatten(asdict(cfg)).items() if not k.startswith(NOT_IN_KEY)}
-    networks = {str(p.relative_to(run_dir)): hashlib.sha256(p.read_bytes()).hexdigest()
-                for p in sorted(run_dir.rglob("*.pt")) if p.name != CHECKPOINT}
+    roots = {"": run_dir, **({"versus/": Path(cfg.versus)} if cfg.versus else {})}
+    networks = {f"{prefix}{p.relative_to(root)}": hashlib.sha256(p.read_bytes()).hexdigest()
+                for prefix, root in roots.items() for p in sorted(root.rglob("*.pt")) if p.name != CHECKPOINT}
     what = {"settings": settings, "world": flatten(asdict(world)), "networks": networks}
     return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()
 

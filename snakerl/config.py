@@ -574,6 +574,7 @@ class Config:
     # free-form inputs of the evaluation/record scripts
     tests: Optional[int] = None  # evaluate/record: number of tasks (default budget.eval_tests)
     out: Optional[str] = None  # evaluate: metrics directory; record: the .rrd file
+    versus: Optional[str] = None  # evaluate/robustness: another run or sweep whose paper rows meet the same tasks
     steps: Optional[int] = None  # record: control steps to record
     grid: GridConfig = field(default_factory=GridConfig)  # robustness: the worlds of the map (configs/grid/)
     resume: str = "check"  # train: "force" resumes a run directory whose recorded settings differ (run.json notes it)
@@ -590,7 +591,7 @@ class Config:
             _integer("tests", self.tests, 1, MAX_NUM_ENVS)
         if self.steps is not None:
             _integer("steps", self.steps, 1)
-        for name in ("run_dir", "out"):
+        for name in ("run_dir", "out", "versus"):
             _check(getattr(self, name) != "", name, "a path (or leave it unset)", getattr(self, name))
         if self.format is not None:
             _check(self.format in EXPORT_FORMATS, "format", "|".join(EXPORT_FORMATS), self.format)

@@ -131,3 +131,33 @@ def test_metrics_json_is_identical_whatever_the_thread_count(tmp_path):
         assert metrics["machine"] == fingerprint() and metrics["machine"]["packages"]["mujoco"].startswith("4.0")
         outputs.append((out / "metrics.json").read_bytes())
     assert outputs[0] == outputs[1]
+
+
+@pytest.mark.skipif(not (SEED0 / "fictitious_play" / "r2.pt").exists(), reason="needs the committed paper run")
+def test_versus_compares_two_runs_task_by_task(tmp_path):
+    """``versus``: the same tasks for another run's paper rows. Against a copy of the run whose obstacle-free C1
+    is another network, the pair differs by exactly 0 and the obstacle-free row by what the two networks do."""
+    other = tmp_path / "other"
+    for stage in ("pretrain", "vanilla", "fictitious_play"):
+        (other / stage).mkdir(parents=True)
+        for f in (SEED0 / stage).glob("*.pt"):
+            (other / stage / f.name).write_bytes(f.read_bytes())
+    (other / "pretrain" / "c1.pt").write_bytes((SEED0 / "single_player" / "c1.pt").read_bytes())
+    overrides = ["env=test", "env.num_threads=1", "tests=3", "budget.eval_max_steps=40"]
+    with initialize_config_dir(version_base="1.3", config_dir=str(ROOT / "configs")):
+        cfg, wrong = (to_object(compose(config_name="config", overrides=[*overrides, f"versus={versus}", f"out={out}"]))
+                      for versus, out in ((other, tmp_path / "a"), (tmp_path, tmp_path / "b")))
+    with pytest.raises(ConfigError, match=r"versus=.* is invalid: allowed a run or sweep directory"):
+        evaluate_run(wrong, wrong.env, SEED0)
+    assert not (tmp_path / "b").exists()  # refused before any test ran
+    metrics = evaluate_run(cfg, cfg.env, SEED0)
+    paired, theirs = metrics["paired"], metrics["versus"]["controllers"]
+    assert set(theirs) == set(PAPER_ROWS) and metrics["versus"]["runs"] == ["."]
+    same = paired["obstacle_aware_ppoc_cpg_minus_versus"]
+    assert all(same[k] == 0.0 for k in ("success_rate", "avg_linear_velocity", "jam_ratio"))
+    assert same["ci95"]["avg_linear_velocity"] == [0.0, 0.0] and same["tests"] == 3
+    free = paired["obstacle_free_ppoc_cpg_minus_versus"]
+    ours = metrics["controllers"]["obstacle_free_ppoc_cpg"]["avg_linear_velocity"]
+    assert free["avg_linear_velocity"] == pytest.approx(ours - theirs["obstacle_free_ppoc_cpg"]["avg_linear_velocity"])
+    assert free["avg_linear_velocity"] != 0.0
+    assert "_minus_versus" in (tmp_path / "a" / "table.md").read_text()

@@ -191,6 +191,9 @@ def write_table(metrics: dict, path: Path, paper: bool) -> None:
         for label, p in metrics["paired"].items():
             lines.append(f"| {label} | " + " | ".join(_cell(p[k], p["ci95"][k]) for k in METRICS)
                          + f" | {p['tests']} |")
+        if metrics.get("versus"):
+            lines += ["", f"`<row>_minus_versus`: the row minus the same row of `{metrics['versus']['run_dir']}` "
+                      f"(runs {', '.join(metrics['versus']['runs'])}), on the same tasks."]
     r2 = metrics.get("r2_response")
     if r2:
         lines += ["", "R2's head-link tonic input on triggered steps (obstacle-aware controller):", "",

@@ -274,15 +274,17 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path, names: tuple[st
     metrics.json: ``controllers`` (one row per controller: the default readings with 95% intervals, the
     failures and the other readings; for a sweep the mean over runs and each run), ``paired`` (``PAIRED``
     differences on the same tasks, runs pooled, with paired bootstrap intervals), ``r2_response`` (all runs
-    pooled) and ``r2_response_by_run``."""
+    pooled) and ``r2_response_by_run``; with ``versus`` (another run or sweep), ``versus`` (its paper rows on the
+    same tasks) and, in ``paired``, each paper row minus its row there (:func:`compare_versus`)."""
     tests = cfg.tests or cfg.budget.eval_tests
     rows = cases(cfg)
     rows = rows if names is None else {name: rows[name] for name in names}
     runs = run_dirs(run_dir)
     for run in runs:  # before any test runs, so that a sweep with one mismatched run costs nothing
         check_trained_settings(cfg, env_cfg, run)
-    per_run = {str(r.relative_to(run_dir)) if r != run_dir else ".": evaluate_one(cfg, env_cfg, r, tests, cfg.seed,
-                                                                                rows) for r in runs}
+    labels = [str(r.relative_to(run_dir)) if r != run_dir else "." for r in runs]
+    versus_dirs = versus_runs(cfg, env_cfg, labels) if cfg.versus else None
+    per_run = {label: evaluate_one(cfg, env_cfg, r, tests, cfg.seed, rows) for label, r in zip(labels, runs)}
     summaries = {run: {name: summarise(rec, seed=cfg.seed) for name, rec in records.items()}
                  for run, records in per_run.items()}
     controllers = summaries["."] if list(summaries) == ["."] else mean_over_runs(summaries, list(rows))
@@ -292,6 +294,9 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path, names: tuple[st
         if pairs:
             paired[label] = paired_difference(pool_tests([p[0] for p in pairs]), pool_tests([p[1] for p in pairs]),
                                               seed=cfg.seed)
+    versus = compare_versus(cfg, env_cfg, versus_dirs, per_run, tests, rows) if versus_dirs else None
+    if versus:
+        paired |= versus.pop("paired")
     aware = {run: recs["obstacle_aware_ppoc_cpg"]["r2"] for run, recs in per_run.items()
              if "obstacle_aware_ppoc_cpg" in recs}
     metrics = {"controllers": controllers, "paired": paired,
@@ -301,6 +306,8 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path, names: tuple[st
                                     "time_per_goal": "successes"},
                "tests": tests, "seed": cfg.seed, "runs": list(per_run), "scenario": scenario_text(env_cfg),
                "machine": fingerprint()}
+    if versus:
+        metrics["versus"] = versus
     smoke = [label for label, run in zip(per_run, runs) if smoke_trained(run)]
     if smoke:
         metrics["smoke_budget_runs"] = smoke
@@ -311,6 +318,39 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path, names: tuple[st
     print((out / "table.md").read_text())
     log.info("wrote %s and %s", out / "metrics.json", out / "table.md")
     return metrics
+
+
+def versus_runs(cfg: Config, env_cfg: EnvConfig, labels: list[str]) -> dict[str, Path]:
+    """The runs of ``cfg.versus`` matching the evaluated ones by name (``seedS`` against ``seedS``; ``.`` for a
+    single run), checked before any test runs."""
+    root = Path(cfg.versus)
+    runs = {label: root if label == "." else root / label for label in labels}
+    for label, run in runs.items():
+        if not run.is_dir() or not holds_stages(run):
+            raise ConfigError(f"versus={cfg.versus!r} is invalid: allowed a run or sweep directory holding the "
+                              f"evaluated runs ({label!r} has no trained stages there)")
+        check_trained_settings(cfg, env_cfg, run)
+    return runs
+
+
+def compare_versus(cfg: Config, env_cfg: EnvConfig, runs: dict[str, Path], per_run: dict[str, dict], tests: int,
+                   rows: dict[str, Case]) -> dict:
+    """The paper's rows of the ``versus`` runs on the same tasks as the evaluated ones: their rows, and
+    ``<row>_minus_versus`` (the evaluated row minus that one, runs pooled, with a paired bootstrap interval) for
+    every paper row both have: two recipes compared task by task."""
+    paper = {name: rows[name] for name in PAPER_ROWS if name in rows}
+    theirs = {label: evaluate_one(cfg, env_cfg, run, tests, cfg.seed, paper) for label, run in runs.items()}
+    paired = {}
+    for name in paper:
+        pairs = [(per_run[label][name], recs[name]) for label, recs in theirs.items()
+                 if name in recs and name in per_run[label]]
+        if pairs:
+            paired[f"{name}_minus_versus"] = paired_difference(pool_tests([a for a, _ in pairs]),
+                                                               pool_tests([b for _, b in pairs]), seed=cfg.seed)
+    summaries = {label: {name: summarise(rec, seed=cfg.seed) for name, rec in recs.items()}
+                 for label, recs in theirs.items()}
+    controllers = summaries["."] if list(summaries) == ["."] else mean_over_runs(summaries)
+    return {"run_dir": cfg.versus, "runs": list(theirs), "controllers": controllers, "paired": paired}
 
 
 def mean_over_runs(rows: dict[str, dict], names: list[str] | None = None) -> dict:

@@ -30,7 +30,7 @@ RUN_INFO = "run.json"
 # (train_<name>/controller.json); the run's run.json holds the settings the stages share.
 OWN_SETTINGS = "controller.json"
 # Keys that do not change what training produces: where it runs, how evaluation is sized, what a script writes.
-IGNORED = ("run_dir", "stage", "device", "resume", "tests", "out", "steps", "format", "check", "budget.name",
+IGNORED = ("run_dir", "stage", "device", "resume", "tests", "out", "steps", "format", "check", "versus", "budget.name",
            "budget.eval_tests", "budget.eval_max_steps")
 IGNORED_SUFFIXES = (".num_threads",)  # MuJoCo threads step independent snakes: the same numbers on any count
 IGNORED_PREFIXES = ("logger.", "grid.")  # where the training scalars stream; the worlds robustness.py evaluates in
