@@ -1,0 +1,6 @@
+- stage=single_player_damped
+- seed=2
+- run_dir=results/robust/seed2
+- scenarios.free=free_randomized
+- scenarios.train=train_randomized
+- env.num_threads=1
