@@ -152,7 +152,7 @@ def test_versus_compares_two_runs_task_by_task(tmp_path):
     assert not (tmp_path / "b").exists()  # refused before any test ran
     metrics = evaluate_run(cfg, cfg.env, SEED0)
     paired, theirs = metrics["paired"], metrics["versus"]["controllers"]
-    assert set(theirs) == set(PAPER_ROWS) and metrics["versus"]["runs"] == ["."]
+    assert set(theirs) == set(PAPER_ROWS) and metrics["versus"]["runs"] == ["."]  # the paper rows the run has
     same = paired["obstacle_aware_ppoc_cpg_minus_versus"]
     assert all(same[k] == 0.0 for k in ("success_rate", "avg_linear_velocity", "jam_ratio"))
     assert same["ci95"]["avg_linear_velocity"] == [0.0, 0.0] and same["tests"] == 3

@@ -335,13 +335,14 @@ def versus_runs(cfg: Config, env_cfg: EnvConfig, labels: list[str]) -> dict[str,
 
 def compare_versus(cfg: Config, env_cfg: EnvConfig, runs: dict[str, Path], per_run: dict[str, dict], tests: int,
                    rows: dict[str, Case]) -> dict:
-    """The paper's rows of the ``versus`` runs on the same tasks as the evaluated ones: their rows, and
+    """The ``versus`` runs' paper rows that the evaluated runs have, on the same tasks: their rows, and
     ``<row>_minus_versus`` (the evaluated row minus that one, runs pooled, with a paired bootstrap interval) for
     every paper row both have: two recipes compared task by task."""
-    paper = {name: rows[name] for name in PAPER_ROWS if name in rows}
-    theirs = {label: evaluate_one(cfg, env_cfg, run, tests, cfg.seed, paper) for label, run in runs.items()}
+    theirs = {label: evaluate_one(cfg, env_cfg, run, tests, cfg.seed,
+                                  {name: rows[name] for name in PAPER_ROWS if name in per_run[label]})
+              for label, run in runs.items()}
     paired = {}
-    for name in paper:
+    for name in PAPER_ROWS:
         pairs = [(per_run[label][name], recs[name]) for label, recs in theirs.items()
                  if name in recs and name in per_run[label]]
         if pairs:
