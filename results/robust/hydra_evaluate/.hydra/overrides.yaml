@@ -1,0 +1,6 @@
+- run_dir=results/robust
+- versus=results/paper
+- tests=100
+- seed=0
+- env.num_threads=1
+- out=results/robust
