@@ -1,0 +1,5 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/robust_ft_seed0
+- scenarios.train=train_randomized
+- env.num_threads=1

@@ -1,0 +1,6 @@
+- run_dir=results/probes/robust_ft_seed0
+- versus=results/paper/seed0
+- tests=50
+- seed=8200
+- env.num_threads=1
+- out=results/probes/robust_ft_seed0/map8200

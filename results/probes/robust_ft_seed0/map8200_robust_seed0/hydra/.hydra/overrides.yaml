@@ -1,0 +1,5 @@
+- run_dir=/work/cmp/robust_seed0
+- tests=50
+- seed=8200
+- env.num_threads=1
+- out=results/probes/robust_ft_seed0/map8200_robust_seed0
