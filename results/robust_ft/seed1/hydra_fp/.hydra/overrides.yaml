@@ -1,0 +1,5 @@
+- stage=fictitious_play
+- seed=1
+- run_dir=results/probes/robust_ft_seed1
+- scenarios.train=train_randomized
+- env.num_threads=1

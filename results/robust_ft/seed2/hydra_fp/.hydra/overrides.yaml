@@ -1,0 +1,5 @@
+- stage=fictitious_play
+- seed=2
+- run_dir=results/probes/robust_ft_seed2
+- scenarios.train=train_randomized
+- env.num_threads=1
