@@ -1,0 +1,6 @@
+- run_dir=results/robust_ft
+- versus=results/paper
+- tests=50
+- seed=0
+- env.num_threads=1
+- out=results/robustness/robust_ft

@@ -1,0 +1,7 @@
+- run_dir=results/robust_ft
+- versus=results/paper
+- tests=50
+- seed=0
+- env.num_threads=1
+- grid.lag=[0.04,0.25]
+- out=results/robustness/robust_ft
