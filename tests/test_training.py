@@ -302,7 +302,9 @@ def run_to_end(run_dir: Path, *overrides: str, fresh: bool) -> tuple[int, str]:
     return rc, err
 
 
-RESUME = ("stage=pretrain", "budget=smoke", "budget.pretrain_frames=1024")
+# 16 iterations of 256 frames, a checkpoint after each: a kill up to 1 s after the first one always lands before the
+# end (with 4, a quiet machine finished the run first)
+RESUME = ("stage=pretrain", "budget=smoke", "budget.pretrain_frames=4096")
 
 
 @pytest.fixture(scope="module")
@@ -359,7 +361,7 @@ def test_killed_run_resumes_bitwise(resume_runs):
                       f" the kill): A {rewards_a} B {rewards_b}")
     for key in ("frames", "iteration", "level", "phases"):
         assert ck_a["state"][key] == ck_b["state"][key], key
-    assert ck_a["state"]["frames"] == 1024 and ck_a["state"]["iteration"] == 4
+    assert ck_a["state"]["frames"] == 4096 and ck_a["state"]["iteration"] == 16
     assert torch.equal(ck_a["torch_rng"], ck_b["torch_rng"])
     assert str(ck_a["learners"]) == str(ck_b["learners"])  # Adam moments and step counts
     assert rewards_a == rewards_b
