@@ -1,0 +1,6 @@
+- run_dir=results/robust_ft
+- versus=results/paper
+- tests=100
+- seed=0
+- env.num_threads=1
+- out=results/robust_ft
