@@ -83,17 +83,15 @@ def unflatten(data) -> dict:
 
 def table_metrics(per_run: dict, seed: int) -> dict:
     """``controllers``, ``paired`` and R2's response as ``evaluate_run`` builds them from the same records."""
-    from snakerl.evaluation.metrics import paired_difference, pool_tests, r2_response, summarise
-    from snakerl.evaluation.runner import PAIRED, mean_over_runs
+    from snakerl.evaluation.metrics import r2_response
+    from snakerl.evaluation.runner import PAIRED, pooled_difference, summarise_runs
 
-    rows = {run: {name: summarise(rec, seed=seed) for name, rec in records.items()} for run, records in per_run.items()}
-    controllers = rows["."] if list(rows) == ["."] else mean_over_runs(rows)
+    controllers = summarise_runs(per_run, seed)
     paired = {}
     for label, (a, b) in PAIRED.items():
         pairs = [(recs[a], recs[b]) for recs in per_run.values() if a in recs and b in recs]
         if pairs:
-            paired[label] = paired_difference(pool_tests([p[0] for p in pairs]), pool_tests([p[1] for p in pairs]),
-                                              seed=seed)
+            paired[label] = pooled_difference(pairs, seed)
     aware = {run: recs["obstacle_aware_ppoc_cpg"]["r2"] for run, recs in per_run.items()
              if "obstacle_aware_ppoc_cpg" in recs}
     return {"controllers": controllers, "paired": paired,

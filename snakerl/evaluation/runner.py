@@ -285,18 +285,16 @@ def evaluate_run(cfg: Config, env_cfg: EnvConfig, run_dir: Path, names: tuple[st
     labels = [str(r.relative_to(run_dir)) if r != run_dir else "." for r in runs]
     versus_dirs = versus_runs(cfg, env_cfg, labels) if cfg.versus else None
     per_run = {label: evaluate_one(cfg, env_cfg, r, tests, cfg.seed, rows) for label, r in zip(labels, runs)}
-    summaries = {run: {name: summarise(rec, seed=cfg.seed) for name, rec in records.items()}
-                 for run, records in per_run.items()}
-    controllers = summaries["."] if list(summaries) == ["."] else mean_over_runs(summaries, list(rows))
+    controllers = summarise_runs(per_run, cfg.seed, list(rows))
     paired = {}
     for label, (a, b) in PAIRED.items():
         pairs = [(recs[a], recs[b]) for recs in per_run.values() if a in recs and b in recs]
         if pairs:
-            paired[label] = paired_difference(pool_tests([p[0] for p in pairs]), pool_tests([p[1] for p in pairs]),
-                                              seed=cfg.seed)
-    versus = compare_versus(cfg, env_cfg, versus_dirs, per_run, tests, rows) if versus_dirs else None
-    if versus:
-        paired |= versus.pop("paired")
+            paired[label] = pooled_difference(pairs, cfg.seed)
+    versus = None
+    if versus_dirs:
+        versus, versus_paired = compare_versus(cfg, env_cfg, versus_dirs, per_run, tests, rows)
+        paired |= versus_paired
     aware = {run: recs["obstacle_aware_ppoc_cpg"]["r2"] for run, recs in per_run.items()
              if "obstacle_aware_ppoc_cpg" in recs}
     metrics = {"controllers": controllers, "paired": paired,
@@ -334,24 +332,32 @@ def versus_runs(cfg: Config, env_cfg: EnvConfig, labels: list[str]) -> dict[str,
 
 
 def compare_versus(cfg: Config, env_cfg: EnvConfig, runs: dict[str, Path], per_run: dict[str, dict], tests: int,
-                   rows: dict[str, Case]) -> dict:
-    """The ``versus`` runs' paper rows that the evaluated runs have, on the same tasks: their rows, and
-    ``<row>_minus_versus`` (the evaluated row minus that one, runs pooled, with a paired bootstrap interval) for
-    every paper row both have: two recipes compared task by task."""
+                   rows: dict[str, Case]) -> tuple[dict, dict]:
+    """The ``versus`` runs' paper rows that the evaluated runs have, on the same tasks: (metrics.json's ``versus``
+    block with their rows, the ``<row>_minus_versus`` paired differences: the evaluated row minus that one, runs
+    pooled, with a paired bootstrap interval): two recipes compared task by task."""
     theirs = {label: evaluate_one(cfg, env_cfg, run, tests, cfg.seed,
                                   {name: rows[name] for name in PAPER_ROWS if name in per_run[label]})
               for label, run in runs.items()}
     paired = {}
     for name in PAPER_ROWS:
-        pairs = [(per_run[label][name], recs[name]) for label, recs in theirs.items()
-                 if name in recs and name in per_run[label]]
+        pairs = [(per_run[label][name], recs[name]) for label, recs in theirs.items() if name in recs]
         if pairs:
-            paired[f"{name}_minus_versus"] = paired_difference(pool_tests([a for a, _ in pairs]),
-                                                               pool_tests([b for _, b in pairs]), seed=cfg.seed)
-    summaries = {label: {name: summarise(rec, seed=cfg.seed) for name, rec in recs.items()}
-                 for label, recs in theirs.items()}
-    controllers = summaries["."] if list(summaries) == ["."] else mean_over_runs(summaries)
-    return {"run_dir": cfg.versus, "runs": list(theirs), "controllers": controllers, "paired": paired}
+            paired[f"{name}_minus_versus"] = pooled_difference(pairs, cfg.seed)
+    block = {"run_dir": cfg.versus, "runs": list(theirs), "controllers": summarise_runs(theirs, cfg.seed)}
+    return block, paired
+
+
+def summarise_runs(per_run: dict[str, dict], seed: int, names: list[str] | None = None) -> dict:
+    """Each controller's row from the runs' raw records: a single run's own, else the mean over runs."""
+    summaries = {run: {name: summarise(rec, seed=seed) for name, rec in records.items()}
+                 for run, records in per_run.items()}
+    return summaries["."] if list(summaries) == ["."] else mean_over_runs(summaries, names)
+
+
+def pooled_difference(pairs: list[tuple[dict, dict]], seed: int) -> dict:
+    """The paired difference of (a, b) records on the same tasks, each run's pair pooled end to end."""
+    return paired_difference(pool_tests([a for a, _ in pairs]), pool_tests([b for _, b in pairs]), seed=seed)
 
 
 def mean_over_runs(rows: dict[str, dict], names: list[str] | None = None) -> dict:
