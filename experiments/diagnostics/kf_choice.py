@@ -7,9 +7,10 @@ Two tables for every lag of ``grid.lag`` (the robustness map's axis; the rest is
 - ``gait``: the open-loop gait's speed for each of C1's K_f options (``controller.kf_options``) and a few between
   them, every tonic input at 0.5 (a straight wave), on the obstacle-free field: the head's net displacement from
   control step 30 to 150 over that time, mean of 4 snakes. It says what the action space can do in that world.
-- ``choice``: the obstacle-aware pair of each run under ``run_dir`` on the same ``tests`` seeded test tasks,
-  acting deterministically as in evaluation: the share of its running steps at each K_f option, its success rate and
-  its centre-of-mass speed. A policy that cannot tell the lag apart keeps the nominal world's choice.
+- ``choice``: the CPG rows (the obstacle-aware pair and the obstacle-free C1) of each run under ``run_dir`` on the
+  same ``tests`` seeded test tasks, acting deterministically as in evaluation: the share of its running steps at
+  each K_f option, its success rate and its centre-of-mass speed. A policy that cannot tell the lag apart keeps the
+  nominal world's choice. The K_f values are those the networks were trained with (C1's ``kf_values`` buffer).
 
 Writes ``kf_choice.json`` and ``kf_choice.md`` to ``out``.
 """
@@ -25,9 +26,9 @@ import torch
 from snakerl import make_env
 from snakerl.cli import entry, run_and_out, scenario_envs, write_report
 from snakerl.config import EnvConfig
-from snakerl.evaluation.runner import case_env, controller_policy, run_dirs, run_tests
+from snakerl.evaluation.runner import ROWS, case_env, controller_policy, run_dirs, run_tests
 
-ROW = "obstacle_aware_ppoc_cpg"
+CPG_ROWS = ("obstacle_aware_ppoc_cpg", "obstacle_free_ppoc_cpg")
 GAIT_SNAKES, GAIT_FROM, GAIT_TO = 4, 30, 150  # control steps: the first 3 s let the wave build up
 
 
@@ -53,11 +54,15 @@ def gait_speed(env_cfg: EnvConfig, kf: float, seed: int) -> float:
 
 
 def kf_shares(trace: list[dict], options: list[float]) -> list[float]:
-    """Share of the traced tests' running steps whose K_f is nearest each option."""
+    """Share of the traced tests' running steps at each K_f option."""
     kf = np.concatenate([step["kf"][:, 0] for step in trace])
     active = np.concatenate([step["active"] for step in trace])
-    nearest = np.abs(kf[active, None] - np.asarray(options)[None]).argmin(axis=1)
-    return [float((nearest == i).mean()) for i in range(len(options))]
+    return [float(np.isclose(kf[active], option, atol=1e-6).mean()) for option in options]
+
+
+def trained_options(policy) -> list[float]:
+    """The K_f options a loaded policy acts with (they travel with C1's networks)."""
+    return next(m.kf_values.tolist() for m in policy.modules() if hasattr(m, "kf_values"))
 
 
 @entry
@@ -73,15 +78,17 @@ def main(cfg, raw):
         result["gait"][f"{lag:g}"] = {f"{kf:g}": gait_speed(free, kf, cfg.seed) for kf in probes}
     for run in run_dirs(run_dir):
         name = str(run.relative_to(run_dir)) if run != run_dir else "."
-        result["choice"][name] = {}
-        for lag in cfg.grid.lag:
-            env = case_env(ROW, with_lag(envs["test"], lag))
-            record = run_tests(env, controller_policy(ROW, cfg, env, run), tests, cfg.budget.eval_max_steps,
-                               cfg.seed, traces=tests)
-            speed = record["com_path_m"].sum() / max(record["duration_s"].sum(), 1e-9)
-            result["choice"][name][f"{lag:g}"] = {"kf_share": kf_shares(record["trace"], options),
-                                                  "success_rate": float(record["success"].mean()),
-                                                  "com_speed": float(speed)}
+        for row in (r for r in CPG_ROWS if ROWS[r].trained(run)):
+            result["choice"].setdefault(row, {})[name] = {}
+            for lag in cfg.grid.lag:
+                env = case_env(row, with_lag(envs["test"], lag))
+                policy = controller_policy(row, cfg, env, run)
+                record = run_tests(env, policy, tests, cfg.budget.eval_max_steps, cfg.seed, traces=tests)
+                speed = record["com_path_m"].sum() / max(record["duration_s"].sum(), 1e-9)
+                values = trained_options(policy)
+                result["choice"][row][name][f"{lag:g}"] = {
+                    "kf_options": values, "kf_share": kf_shares(record["trace"], values),
+                    "success_rate": float(record["success"].mean()), "com_speed": float(speed)}
     lines = [f"K_f by pneumatic lag (experiments/diagnostics/kf_choice.py): open-loop straight gait speed (m/s), "
              f"{GAIT_SNAKES} snakes, steps {GAIT_FROM}-{GAIT_TO}, obstacle-free field", "",
              "| lag (s) | " + " | ".join(f"K_f {kf:g}" for kf in probes) + " |", "|---" * (len(probes) + 1) + "|"]
@@ -89,14 +96,15 @@ def main(cfg, raw):
         best = max(speeds.values())
         lines.append(f"| {lag} | " + " | ".join(f"**{v:.3f}**" if v == best else f"{v:.3f}" for v in speeds.values())
                      + " |")
-    lines += ["", f"{ROW} on {tests} test tasks, seed {cfg.seed}: share of running steps at each K_f option, success, "
-              "centre-of-mass speed (m/s)", "",
-              "| run | lag (s) | " + " | ".join(f"K_f {kf:g}" for kf in options) + " | success | speed |",
-              "|---" * (len(options) + 4) + "|"]
-    for name, lags in result["choice"].items():
-        for lag, d in lags.items():
-            lines.append(f"| {name} | {lag} | " + " | ".join(f"{s:.2f}" for s in d["kf_share"])
-                         + f" | {d['success_rate']:.3f} | {d['com_speed']:.3f} |")
+    for row, runs in result["choice"].items():
+        lines += ["", f"{row} on {tests} test tasks, seed {cfg.seed}: share of running steps at each of its K_f options, "
+                  "success, centre-of-mass speed (m/s)", "",
+                  "| run | lag (s) | K_f options | shares | success | speed |", "|---|---|---|---|---|---|"]
+        for name, lags in runs.items():
+            for lag, d in lags.items():
+                lines.append(f"| {name} | {lag} | {' / '.join(f'{v:g}' for v in d['kf_options'])} | "
+                             f"{' / '.join(f'{s:.2f}' for s in d['kf_share'])} | {d['success_rate']:.3f} | "
+                             f"{d['com_speed']:.3f} |")
     write_report(out, "kf_choice", result, lines)
 
 

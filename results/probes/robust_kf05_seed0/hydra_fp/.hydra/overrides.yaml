@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/robust_kf05_seed0
+- scenarios.train=train_randomized
+- controller.kf_options=[0.5,0.75,1.0]
+- env.num_threads=1

@@ -1,0 +1,6 @@
+- run_dir=results/probes/robust_kf05_seed0
+- versus=results/robust_ft/seed0
+- tests=50
+- seed=8200
+- env.num_threads=1
+- out=results/probes/robust_kf05_seed0/map8200
