@@ -378,6 +378,7 @@ class ControllerConfig:
     r2_init_log_std: Optional[float] = None  # R2's initial tonic noise (log std); None: init_log_std
     c1_min_termination: float = 0.02  # floor of C1's switching probability while sampling (0: plain beta)
     r2_reflex_gain: Optional[float] = None  # R2's head mean + k (-tanh f1), k learnable from this; None: no term
+    c1_extra_inputs: list[str] = field(default_factory=list)  # env keys C1 reads after its own (e.g. cpg_output)
     mixing: MixingConfig = field(default_factory=MixingConfig)
 
     def __post_init__(self) -> None:
@@ -394,6 +395,9 @@ class ControllerConfig:
                "a number in [0, 1)", self.c1_min_termination)
         _check(self.r2_reflex_gain is None or (_finite(self.r2_reflex_gain) and -10 <= self.r2_reflex_gain <= 10),
                "controller.r2_reflex_gain", "null or a number in [-10, 10]", self.r2_reflex_gain)
+        keys = list(self.c1_extra_inputs)
+        _check(all(isinstance(k, str) for k in keys) and len(set(keys)) == len(keys), "controller.c1_extra_inputs",
+               "a list of distinct observation names", self.c1_extra_inputs)
 
 
 @dataclass

@@ -273,3 +273,40 @@ def test_a_sensor_whose_scale_does_not_match_its_values_is_refused(env_config):
         make_env(env_config("train", "++env.sensors.short_scale=null"))
     with pytest.raises(ConfigError, match=r"env.sensors='nowhere' is invalid: allowed imu"):
         make_env(env_config("train", "++env.sensors.nowhere=null"))
+
+
+def test_c1_reads_a_sensor_it_is_given_and_starts_from_a_c1_that_read_none():
+    """``controller.c1_extra_inputs``: C1 reads the named keys after its own (here the head IMU and the CPG's output);
+    Table I's C1 loads into it with those inputs' weights at 0 and acts as before (to float32 rounding: the first
+    layer's sums have more terms), and the new weights do act on what the keys hold. An unknown name is refused naming the readable ones."""
+    from dataclasses import replace
+
+    import torch
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    import snakerl
+    from snakerl.config import ConfigError, to_object
+    from snakerl.controllers import build_controller, load_networks
+
+    cfg = to_object(snakerl.compose(["env=test", "env.num_threads=1", "++env.sensors.imu=null"]))
+    stage = ROOT / "results" / "paper" / "seed0" / "fictitious_play"
+    plain = build_controller(cfg.controller, cfg.env)
+    wide = build_controller(replace(cfg.controller, c1_extra_inputs=["imu", "cpg_output"]), cfg.env)
+    load_networks(plain, stage)
+    load_networks(wide, stage)
+    c1 = wide.networks["c1"]
+    assert c1.in_keys[-3:] == ["imu", "cpg_output", "is_init"] and c1.extra_width == 6 + cfg.env.robot.n_links
+    env = snakerl.make_env(cfg.env, num_envs=3, seed=0, policy=wide.policy)
+    td = env.reset()
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        for _ in range(10):
+            wide_td, plain_td = wide.policy(td.clone()), plain.policy(td.clone())
+            torch.testing.assert_close(wide_td["c1_action"], plain_td["c1_action"], rtol=0, atol=1e-6)
+            assert torch.equal(wide_td["option"], plain_td["option"])
+            td = env.step_mdp(env.step(wide.policy(td)))
+        assert td["cpg_output"].abs().max() > 0.01 and td["imu"].abs().max() > 0.1
+        c1.actor.net[0].weight[:, -c1.extra_width:].normal_()
+        assert not torch.equal(wide.policy(td.clone())["c1_action"], plain.policy(td.clone())["c1_action"])
+    with pytest.raises(ConfigError, match=r"controller.c1_extra_inputs=\['speed'\] is invalid \(speed\): allowed "
+                                          r"names from contact\|nearest_obstacle\|cpg_output\|imu"):
+        build_controller(replace(cfg.controller, c1_extra_inputs=["speed"]), cfg.env)

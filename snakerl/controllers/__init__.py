@@ -24,10 +24,11 @@ from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from snakerl.config import ControllerConfig, ConfigError, EnvConfig
-from snakerl.controllers.c1 import C1ArrivalValue, OptionCriticC1
+from snakerl.controllers.c1 import C1_IN_KEYS, C1ArrivalValue, OptionCriticC1
 from snakerl.controllers.mixing import TonicMixer
 from snakerl.controllers.r2 import NeutralR2, make_r2
 from snakerl.controllers.vanilla import make_vanilla
+from snakerl.env.snake_env import readable_layout
 from snakerl.registry import Registry
 from snakerl.training.checkpoint import CheckpointError, load, load_into, save_atomic
 
@@ -143,8 +144,13 @@ C1_RECORD = {"c1/option": "option", "c1/termination": "beta", "c1/tonic": "tonic
 
 
 def _c1(cfg: ControllerConfig, env_cfg: EnvConfig) -> OptionCriticC1:
+    layout = {k: v for k, v in readable_layout(env_cfg).items() if k not in C1_IN_KEYS}
+    unknown = [k for k in cfg.c1_extra_inputs if k not in layout]
+    if unknown:
+        raise ConfigError(f"controller.c1_extra_inputs={list(cfg.c1_extra_inputs)} is invalid ({', '.join(unknown)}): "
+                          f"allowed names from {'|'.join(layout)}")
     return OptionCriticC1(env_cfg.robot.n_links, list(cfg.kf_options), cfg.hidden, cfg.layers, cfg.init_log_std,
-                          cfg.c1_min_termination)
+                          cfg.c1_min_termination, {k: layout[k] for k in cfg.c1_extra_inputs})
 
 
 def build_contact_aware(cfg: ControllerConfig, env_cfg: EnvConfig) -> Controller:

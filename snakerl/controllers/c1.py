@@ -25,6 +25,7 @@ primer writes it into the step's ``next`` too, so the value GAE bootstraps from 
 
 from __future__ import annotations
 
+import logging
 import math
 
 import torch
@@ -39,6 +40,7 @@ from snakerl.env.snake_env import observation_layout
 from snakerl.controllers.networks import input_scale, scaled_mlp
 
 
+log = logging.getLogger(__name__)
 TERMINATION_BIAS = -2.0
 INITIAL_MEAN_SCALE = 0.01
 C1_MEMORY_KEYS = ("c1_prev_action", "c1_prev_option", "c1_prev_beta")
@@ -116,24 +118,27 @@ def categorical_sample(logits: torch.Tensor) -> torch.Tensor:
 
 
 class OptionCriticC1(TensorDictModuleBase):
-    """Acts from ``C1_IN_KEYS`` and ``is_init``; writes a1, the option, beta, their log-probs, K_f and its next
-    memory (``("next", "c1_prev_action")`` etc.)."""
+    """Acts from ``C1_IN_KEYS``, then its ``extra_inputs`` ({env key: per-entry scale}, ``controller.c1_extra_inputs``),
+    and ``is_init``; writes a1, the option, beta, their log-probs, K_f and its next memory (``("next",
+    "c1_prev_action")`` etc.)."""
 
-    in_keys = [*C1_IN_KEYS, "is_init"]
     out_keys = ["c1_action", "c1_log_prob", "option", "option_switched", "option_log_prob", "beta", "kf",
                 *(("next", key) for key in C1_MEMORY_KEYS)]
 
     def __init__(self, n_links: int, kf_options: list[float], hidden: int, layers: int, init_log_std: float,
-                 min_termination: float = 0.0):
+                 min_termination: float = 0.0, extra_inputs: dict[str, list[float]] | None = None):
         super().__init__()
         self.n = n_links
+        self.extra_keys = list(extra_inputs or {})
+        self.in_keys = [*C1_IN_KEYS, *self.extra_keys, "is_init"]
         # sampling only: the previous option ends with probability max(beta, min_termination), so every option
         # keeps being chosen now and then and its Q stays current (with beta -> 0 the untaken options' Q went
         # stale and C1 stayed on whichever K_f it held); beta itself, the loss and the deterministic rule are
         # unchanged
         self.min_termination = float(min_termination)
         self.k = self.n_options = len(kf_options)  # n_options: the trainer logs each option's usage
-        scale = input_scale(C1_IN_KEYS, c1_layout(n_links))
+        scale = input_scale([*C1_IN_KEYS, *self.extra_keys], c1_layout(n_links) | dict(extra_inputs or {}))
+        self.extra_width = scale.numel() - c1_input_size(n_links)
         self.actor = scaled_mlp(scale, self.k * n_links + 2 * self.k, hidden, layers)
         self.log_std = nn.Parameter(torch.full((self.k, n_links), float(init_log_std)))
         self.critic = scaled_mlp(scale, self.k, hidden, layers)  # Q_Omega(s, o) for every option
@@ -147,6 +152,21 @@ class OptionCriticC1(TensorDictModuleBase):
             out.bias[:kn] = 0.0
             # beta ~ 0.12 at the start: options last ~8 steps instead of switching at random
             out.bias[kn: kn + self.k] = TERMINATION_BIAS
+        self.register_load_state_dict_pre_hook(OptionCriticC1._widen_inputs)
+
+    def _widen_inputs(self, state: dict, prefix: str, *_) -> None:
+        """Weights of a C1 that read none of this one's extra inputs load with those inputs' weights at 0, so it acts as
+        it did (to float32 rounding: the first layer sums more terms) and training can learn to use them (fictitious
+        play from Table I's C1, say)."""
+        narrow = c1_input_size(self.n)
+        for name, net in (("actor", self.actor), ("critic", self.critic)):
+            weight, scale = f"{prefix}{name}.net.0.weight", f"{prefix}{name}.scale"
+            if self.extra_width and weight in state and state[weight].shape[1] == narrow:
+                state[weight] = torch.cat((state[weight], state[weight].new_zeros(state[weight].shape[0],
+                                                                                  self.extra_width)), 1)
+                state[scale] = torch.cat((state[scale], net.scale[narrow:]))
+                if name == "actor":
+                    log.info("C1: weights without its extra inputs %s load with those at 0", self.extra_keys)
 
     def make_tensordict_primer(self) -> TensorDictPrimer:
         """The env transform that gives C1's memory its reset values (what ``get_primers_from_module`` finds)."""
@@ -155,8 +175,8 @@ class OptionCriticC1(TensorDictModuleBase):
         return C1MemoryPrimer(primers=primers, default_value=dict(RESET_MEMORY), expand_specs=True)
 
     def inputs(self, td: TensorDictBase) -> tuple[torch.Tensor, ...]:
-        """C1's inputs in ``C1_IN_KEYS`` order, its memory reset where ``is_init`` is set."""
-        return (td.get("goal"), td.get("curvature"), *reset_memory(td))
+        """C1's inputs in ``in_keys`` order (``is_init`` aside), its memory reset where ``is_init`` is set."""
+        return (td.get("goal"), td.get("curvature"), *reset_memory(td), *(td.get(key) for key in self.extra_keys))
 
     def heads(self, td: TensorDictBase):
         """(means [.., K, n], termination logits [.., K], option logits [.., K], previous option [..])."""
@@ -220,12 +240,12 @@ class C1ArrivalValue(TensorDictModuleBase):
     a value net that reads it (for recurrent nets), which would reset the memory C1 wrote for the step after
     every reset. It needs none: the primer has already put the reset memory wherever ``is_init`` is set."""
 
-    in_keys = list(C1_IN_KEYS)
     out_keys = ["c1_value"]
 
     def __init__(self, c1: OptionCriticC1):
         super().__init__()
         self.c1 = c1
+        self.in_keys = [key for key in c1.in_keys if key != "is_init"]
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         td.set("c1_value", self.c1.arrival_value(td))

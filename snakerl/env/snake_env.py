@@ -70,6 +70,14 @@ def observation_layout(n_links: int) -> dict[str, list[float]]:
             "nearest_obstacle": [0.5, np.pi]}
 
 
+def readable_layout(cfg: EnvConfig) -> dict[str, list[float]]:
+    """Every float entry a policy may read, each with its typical magnitude: the observations above, the CPG's
+    output psi at the window's end (the wave the chambers were driven with: beside the curvature it caused, it shows
+    the pneumatic lag) and the scenario's sensors."""
+    n = cfg.robot.n_links
+    return observation_layout(n) | {"cpg_output": [0.1] * n} | sensor_layout(cfg)
+
+
 def heading_of(qpos: np.ndarray, bend: np.ndarray | None = None) -> np.ndarray:
     """The snake's locomotion direction: the mean yaw of its n+1 rigid bodies.
 
