@@ -15,6 +15,8 @@ c1_min_termination: 0.02        # while sampling, C1's option ends with probabil
 r2_reflex_gain: -1.5            # R2's head mean + k (-tanh f1), k learned from this (< 0: the head turns towards
                                 # the touched side); null: no such term, the paper's R2, and every run before this
                                 # (docs/research_log.md, An R2 that starts from a reflex; chosen on probe tasks, "Does the shared reward pay")
+c1_extra_inputs: []             # env keys C1 reads after its own: a sensor of env.sensors, cpg_output, contact, ...
+                                # (a C1 trained without them loads with their weights at 0: snakerl/controllers/c1.py)
 mixing:
   w1: 0.5               # u = w1 u1 + w2 u2 on triggered steps; w1 + w2 = 1, both > 0. ASSUMPTION
   w2: 0.5
