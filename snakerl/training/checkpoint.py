@@ -96,4 +96,5 @@ def load_into(module: nn.Module, state: Any, path: Path) -> None:
         reason = (str(err).strip().splitlines() or [type(err).__name__])[-1].strip()[:200]
         raise CheckpointError(f"{path} does not fit the configured networks ({reason}); allowed a file trained with "
                               "the same env.robot.n_links, controller.hidden, controller.layers, "
-                              "controller.kf_options and controller.r2_reflex_gain (null or not)") from None
+                              "controller.kf_options, controller.c1_extra_inputs (or more of them) and "
+                              "controller.r2_reflex_gain (null or not)") from None
