@@ -1,0 +1,6 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/robust_psi_seed0
+- scenarios.train=train_randomized
+- controller.c1_extra_inputs=[cpg_output]
+- env.num_threads=1

@@ -1,0 +1,7 @@
+- run_dir=results/probes/robust_psi_seed0
+- versus=results/robust_ft/seed0
+- controller.c1_extra_inputs=[cpg_output]
+- tests=50
+- seed=8200
+- env.num_threads=1
+- out=results/probes/robust_psi_seed0/map8200
