@@ -1,0 +1,5 @@
+- run_dir=/work/cmp/robust_ft_full
+- tests=50
+- seed=0
+- env.num_threads=1
+- out=results/robustness/robust_ft_full
