@@ -194,6 +194,7 @@ scenarios:
   test: test
 tests: null
 out: null
+versus: null
 steps: null
 grid:
   lag:

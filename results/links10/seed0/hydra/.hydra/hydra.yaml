@@ -135,18 +135,18 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/frozen4
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /work/frozen4/configs
+    - path: /work/frozen1/configs
       schema: file
       provider: main
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/frozen4/results/links10/seed0/hydra
+    output_dir: /work/main/results/links10/seed0/hydra
     choices:
       grid: default
       logger: csv
