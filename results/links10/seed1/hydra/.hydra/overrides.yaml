@@ -1,0 +1,4 @@
+- seed=1
+- run_dir=results/links10/seed1
+- env.robot.n_links=10
+- env.num_threads=1
