@@ -111,3 +111,17 @@ def test_step_breakdown_times_every_stage():
     assert all(ms[k] > 0 for k in stages)
     assert sum(ms[k] for k in stages) == pytest.approx(ms["total"], abs=0.01)
     assert 0 < ms["physics_share"] < 1 and isinstance(result["coupling_product_bit_mismatches"], int)
+    assert ms["host_part"] == pytest.approx(ms["total"] - ms["physics"] - ms["window"], abs=0.01)
+
+
+def test_step_breakdown_without_physics_times_the_host_part_of_still_snakes():
+    import json
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "experiments/bench/step_breakdown.py", "--no-physics", "--num-envs", "3",
+                           "--steps", "3", "--draws", "0"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    ms = result["ms_per_step"]["3"]
+    assert result["physics"] == "stub" and 0 < ms["physics"] < ms["host_part"] < ms["total"]

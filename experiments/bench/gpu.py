@@ -9,7 +9,8 @@ wall time of one ``budget=paper`` fictitious-play stage; writes one JSON (with t
 
 Env steps: ``SnakeEnv.step`` in the train scenario (posts) with a balanced open-loop CPG action, after
 ``--warmup`` untimed steps (kernel loading, the CUDA graph's capture); on warp the CPG and the pneumatics run on
-the device inside each window. Physics steps: as many windows of the host's torques for the same action, stepped
+the device inside each window; ``window_ms_per_step`` is the physics window with its transfers, ``host_ms_per_step``
+the rest of an env step (task rules, reward, observations, TensorDict), which runs on the host. Physics steps: as many windows of the host's torques for the same action, stepped
 through ``env.physics.step`` on from the env's state, times K per window, times the snakes. ``--mujoco`` adds MuJoCo's C engine (``BatchPhysics``, ``--threads`` threads) at the same sizes.
 
 The fictitious-play stage runs through the CLI in a fresh run directory, after a short pretraining that only
@@ -56,11 +57,13 @@ def throughput(backend: str, device: str, num_envs: int, steps: int, warmup: int
         td["action"] = action
         td = step_mdp(env.step(td))
     warm = time.perf_counter() - start
+    window = timed_window(env.physics)  # the rest of an env step is what stays on the host
     start = time.perf_counter()
     for _ in range(steps):
         td["action"] = action
         td = step_mdp(env.step(td))
     env_seconds = time.perf_counter() - start
+    window_seconds = window()
     # the physics alone: windows of the host's torques for the same action, stepped on from the env's state (on
     # warp the env makes its torques on the device, so there are none to record)
     torques = [env._window_torques(*env._inputs(action))[0] for _ in range(steps)]
@@ -72,7 +75,24 @@ def throughput(backend: str, device: str, num_envs: int, steps: int, warmup: int
     return {"backend": backend, "num_envs": num_envs, "build_s": round(built, 2), "warmup_s": round(warm, 2),
             "env_steps_per_s": round(num_envs * steps / env_seconds, 1),
             "physics_steps_per_s": round(num_envs * k * steps / physics_seconds, 1),
-            "physics_share_of_env_step": round(physics_seconds / env_seconds, 3)}
+            "physics_share_of_env_step": round(physics_seconds / env_seconds, 3),
+            "window_ms_per_step": round(1e3 * window_seconds / steps, 3),
+            "host_ms_per_step": round(1e3 * (env_seconds - window_seconds) / steps, 3)}
+
+
+def timed_window(physics):
+    """Time every physics window the env runs from now on (with its transfers); returns a reader of the sum."""
+    name = "step_actuated" if getattr(physics, "actuation", None) is not None else "step"
+    inner, total = getattr(physics, name), [0.0]
+
+    def timed(*args, **kwargs):
+        start = time.perf_counter()
+        out = inner(*args, **kwargs)
+        total[0] += time.perf_counter() - start
+        return out
+
+    setattr(physics, name, timed)
+    return lambda: total[0]
 
 
 def fictitious_play_stage(device: str, budget: str, overrides: list[str], pretrain_frames: int,
