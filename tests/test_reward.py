@@ -74,3 +74,22 @@ def test_total_is_the_weighted_sum():
                                          cfg=cfg)
     assert min(abs(r_goal), abs(r_att), abs(r_rep)) > 0
     assert total == pytest.approx(2.0 * r_goal + 0.5 * r_att + 3.0 * r_rep)
+
+
+def test_the_reward_in_torch_follows_numpy():
+    """apf_reward on torch tensors (a device's path, snakerl.env.arrays) gives numpy's terms for random heads,
+    velocities, goals and posts, some within rho_0 of a post."""
+    import torch
+
+    rng = np.random.default_rng(0)
+    n = 256
+    p, v, goal = rng.uniform(-1, 1, (n, 2)), rng.normal(0, 0.1, (n, 2)), rng.uniform(-1, 1, (n, 2))
+    obstacles = p[:, None] + rng.uniform(-0.2, 0.2, (n, 9, 2))
+    rho_g, theta_g = rng.uniform(0, 0.4, n), rng.uniform(-np.pi, np.pi, n)
+    level, reached = rng.integers(0, 3, n), rng.random(n) < 0.5
+    args = (p, v, goal, obstacles, RADIUS, rho_g, theta_g, RADII, level, reached)
+    host = apf_reward(RewardConfig(), *args)
+    device = apf_reward(RewardConfig(), *(torch.from_numpy(a) if isinstance(a, np.ndarray) else a for a in args))
+    for h, d in zip(host, device):
+        np.testing.assert_allclose(d.numpy(), h, rtol=1e-12, atol=1e-12)
+    assert (host[3] != 0).sum() > n // 4  # the repulsion acts on many of them

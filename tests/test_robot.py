@@ -114,3 +114,16 @@ def test_curvature_sign(free_snake, link, torque):
     chord = (d.xpos[front] + d.xpos[rear]) / 2
     bow = d.xmat[front].reshape(3, 3).T @ (middle - chord)
     assert np.sign(bow[1]) == np.sign(torque)
+
+
+def test_contact_vector_and_heading_in_torch_follow_numpy():
+    """Eq. (1)'s contact vector and the mean-yaw heading on torch tensors (snakerl.env.arrays) equal numpy's."""
+    import torch
+
+    from snakerl.env.snake_env import heading_of
+
+    rng = np.random.default_rng(0)
+    touch, qpos, bend = rng.random((8, 20)), rng.normal(size=(8, 30)), rng.normal(0, 0.3, (8, 4))
+    np.testing.assert_array_equal(contact_vector(torch.from_numpy(touch)).numpy(), contact_vector(touch))
+    np.testing.assert_allclose(heading_of(torch.from_numpy(qpos), torch.from_numpy(bend)).numpy(),
+                               heading_of(qpos, bend), atol=1e-12)

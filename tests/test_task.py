@@ -206,3 +206,44 @@ def test_episode_truncates_on_step_budget(env_config, drive):
     assert out["truncated"][:, 4].all() and not out["terminated"].any()
     td, out = drive(env, torch.tensor([BALANCED] * 3), 1)
     assert not out["done"].any()
+
+
+def test_the_rules_in_torch_follow_numpy(env_config):
+    """The same update_rules, obstacle_field and sample_goals on torch tensors (a device's path,
+    snakerl.env.arrays) give numpy's results: the timers and failures of 300 random steps of 64 snakes, a field
+    and goals from the same points (the draws aside: torch draws its own)."""
+    from snakerl.env.arrays import TorchDraws
+
+    cfg = env_config("test")
+    n, rng = 64, np.random.default_rng(0)
+    host, device = (TaskState.zeros(n, 1, gait_window_steps(cfg), xp=xp) for xp in (np, _compat_torch()))
+    assert isinstance(device.jam_timer, torch.Tensor) and device.level.dtype == torch.int64
+    for t in range(300):
+        contact, speed, reached = rng.random(n) < 0.6, rng.normal(0.0, 0.05, n), rng.random(n) < 0.02
+        new = rng.random(n) < 0.05
+        out_h = update_rules(cfg, host, contact, speed, reached)
+        out_d = update_rules(cfg, device, torch.from_numpy(contact), torch.from_numpy(speed), torch.from_numpy(reached))
+        for h, d in zip(out_h, out_d):
+            np.testing.assert_array_equal(h, d.numpy())
+        host.new_task(new)
+        device.new_task(torch.from_numpy(new))
+    np.testing.assert_allclose(device.jam_timer.numpy(), host.jam_timer, atol=1e-12)
+    np.testing.assert_array_equal(device.since_contact.numpy(), host.since_contact)
+
+    start, goal = random_segments(n)
+    cfg.obstacles.noise_std = 0.0  # the same posts where no noise is drawn
+    draws = TorchDraws(0, "cpu")
+    field = obstacle_field(cfg, torch.from_numpy(start), torch.from_numpy(goal), draws)
+    np.testing.assert_allclose(field.numpy(), obstacle_field(cfg, start, goal, rng), atol=1e-12)
+    heading = torch.from_numpy(rng.uniform(-np.pi, np.pi, n))
+    goals = sample_goals(cfg, torch.from_numpy(start), heading, draws)
+    offset = goals.numpy() - start
+    np.testing.assert_allclose(np.linalg.norm(offset, axis=1), cfg.goal.distance)
+    deviation = np.rad2deg(wrap_angle(np.arctan2(offset[:, 1], offset[:, 0]) - heading.numpy()))
+    assert np.abs(deviation).max() <= cfg.goal.angle_max_deg + 1e-9 and (deviation > 0).any() and (deviation < 0).any()
+
+
+def _compat_torch():
+    from array_api_compat import torch as xt
+
+    return xt

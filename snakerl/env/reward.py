@@ -1,4 +1,4 @@
-"""The shared artificial-potential-field reward of Section III-D, batched in numpy.
+"""The shared artificial-potential-field reward of Section III-D, batched in numpy or torch (snakerl.env.arrays).
 
 R = w_goal R_goal + w_att R_att + w_rep R_rep, with R_att = v . F_att, R_rep = v . F_rep (FIRAS) and
 R_goal = cos(theta_g) sum_k 1/l_k 1(rho_g < l_k) over the accepting radii up to the current level.
@@ -15,15 +15,17 @@ from typing import Callable
 
 import numpy as np
 
-MIN_RHO = 0.005  # m: the FIRAS field is capped at this surface distance so contact gives a finite cost
-
 from snakerl.config import RewardConfig
+from snakerl.env.arrays import namespace
 from snakerl.registry import Registry
+
+MIN_RHO = 0.005  # m: the FIRAS field is capped at this surface distance so contact gives a finite cost
 
 
 @dataclass(frozen=True)
 class RewardInputs:
-    """What a reward term may read at the end of a control step, one row per snake (numpy, float64)."""
+    """What a reward term may read at the end of a control step, one row per snake (float64: numpy on the C engine,
+    torch on a device's physics)."""
 
     position: np.ndarray  # [N, 2] head
     velocity: np.ndarray  # [N, 2] centre of mass, over the control window
@@ -39,33 +41,35 @@ class RewardInputs:
 REWARD_TERMS: Registry[Callable[[RewardInputs], np.ndarray]] = Registry("env.reward.terms")
 
 
-def attractive_force(p: np.ndarray, goal: np.ndarray, k_att: float) -> np.ndarray:
+def attractive_force(p, goal, k_att: float):
     return -k_att * (p - goal)
 
 
-def repulsive_force(p: np.ndarray, obstacles: np.ndarray, radius: float, k_rep: float, rho_0: float) -> np.ndarray:
+def repulsive_force(p, obstacles, radius: float, k_rep: float, rho_0: float):
     """Sum of FIRAS forces on points p [N, 2] from obstacles [N, M, 2]; pushes away from each obstacle."""
+    xp = namespace(p)
     if obstacles.shape[1] == 0:
-        return np.zeros_like(p)
+        return xp.zeros_like(p)
     diff = p[:, None, :] - obstacles
-    centre = np.linalg.norm(diff, axis=-1)
-    rho = np.maximum(centre - radius, MIN_RHO)
-    gain = np.where(rho <= rho_0, k_rep * (1.0 / rho - 1.0 / rho_0) / rho**2, 0.0)
-    return (gain[..., None] * diff / np.maximum(centre, 1e-9)[..., None]).sum(axis=1)
+    centre = xp.linalg.vector_norm(diff, axis=-1)
+    rho = xp.maximum(centre - radius, MIN_RHO)
+    gain = xp.where(rho <= rho_0, k_rep * (1.0 / rho - 1.0 / rho_0) / rho**2, 0.0)
+    return xp.sum(gain[..., None] * diff / xp.maximum(centre, 1e-9)[..., None], axis=1)
 
 
-def goal_reward(rho_g: np.ndarray, theta_g: np.ndarray, radii: np.ndarray, level: np.ndarray) -> np.ndarray:
+def goal_reward(rho_g, theta_g, radii, level):
     """cos(theta_g) * sum over k <= level of 1/l_k where rho_g < l_k."""
-    k = np.arange(len(radii))
+    xp = namespace(rho_g)
+    k = xp.arange(radii.shape[0], device=getattr(radii, "device", None))
     inside = (rho_g[:, None] < radii[None, :]) & (k[None, :] <= level[:, None])
-    return np.cos(theta_g) * (inside / radii[None, :]).sum(axis=1)
+    return xp.cos(theta_g) * xp.sum(inside / radii[None, :], axis=1)
 
 
 def apf_reward(cfg: RewardConfig, p, v, goal, obstacles, radius, rho_g, theta_g, radii, level, reached):
     """Returns (total, r_goal, r_att, r_rep), each [N]; R_goal is paid on the step the goal is reached."""
-    r_att = (v * attractive_force(p, goal, cfg.k_att)).sum(axis=1)
-    r_rep = (v * repulsive_force(p, obstacles, radius, cfg.k_rep, cfg.rho_0)).sum(axis=1)
-    r_goal = np.where(reached, goal_reward(rho_g, theta_g, radii, level), 0.0)
+    xp = namespace(p)
+    r_att = xp.sum(v * attractive_force(p, goal, cfg.k_att), axis=1)
+    r_rep = xp.sum(v * repulsive_force(p, obstacles, radius, cfg.k_rep, cfg.rho_0), axis=1)
+    r_goal = xp.where(reached, goal_reward(rho_g, theta_g, radii, level), 0.0)
     total = cfg.w_goal * r_goal + cfg.w_att * r_att + cfg.w_rep * r_rep
     return total, r_goal, r_att, r_rep
-

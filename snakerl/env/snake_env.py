@@ -44,6 +44,7 @@ from torchrl.envs import EnvBase
 from snakerl.config import EnvConfig
 from snakerl.cpg import MatsuokaCPG
 from snakerl.env import reward as apf
+from snakerl.env.arrays import namespace
 from snakerl.env.randomize import World
 from snakerl.env.task import (FAILURE_NONE, TaskState, gait_window_steps, obstacle_field, sample_goals, update_rules,
                               wrap_angle)
@@ -78,18 +79,19 @@ def readable_layout(cfg: EnvConfig) -> dict[str, list[float]]:
     return observation_layout(n) | {"cpg_output": [0.1] * n} | sensor_layout(cfg)
 
 
-def heading_of(qpos: np.ndarray, bend: np.ndarray | None = None) -> np.ndarray:
+def heading_of(qpos, bend=None):
     """The snake's locomotion direction: the mean yaw of its n+1 rigid bodies.
 
     The head's yaw comes from its free-joint quaternion (w, x, y, z); body i is turned from the head by the
     bending of links 1..i (the hinges turn about z only), ``bend`` [N, n] in rad. Averaging over the bodies
     cancels most of the wave, where the head alone swings by tens of degrees every cycle.
     """
+    xp = namespace(qpos)
     w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
-    head = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    head = xp.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     if bend is None:
         return head
-    return head + np.cumsum(bend, axis=1).sum(axis=1) / (bend.shape[1] + 1)
+    return head + xp.sum(xp.cumulative_sum(bend, axis=1), axis=1) / (bend.shape[1] + 1)
 
 
 class SnakeEnv(EnvBase):

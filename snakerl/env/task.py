@@ -1,4 +1,5 @@
-"""Goal-reaching tasks: goals, obstacle fields and the episode rules of Section IV-A, batched in numpy.
+"""Goal-reaching tasks: goals, obstacle fields and the episode rules of Section IV-A, batched over the snakes in
+numpy or torch (snakerl.env.arrays: one implementation, the arrays' own namespace).
 
 A task is one goal. It succeeds when the head enters the accepting circle of the current level, and fails
 by starvation (jammed for ``starvation_time``, after ``jam_time`` of being stuck) or by missing (velocity
@@ -18,32 +19,39 @@ velocity, below v0 on the same step) were measured beside it and retired (docs/r
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from snakerl.arenas import LAYOUTS
 from snakerl.config import EnvConfig
+from snakerl.env.arrays import namespace, rows_of
 
 FAILURE_NONE, FAILURE_STARVATION, FAILURE_MISSED = 0, 1, 2
+NEVER = np.iinfo(np.int64).max // 2  # "control steps since the head touched": not in this task
 
 
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
+def wrap_angle(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-def obstacle_field(cfg: EnvConfig, start: np.ndarray, goal: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def obstacle_field(cfg: EnvConfig, start, goal, rng):
     """Obstacle centres [N, posts, 2]: the layout's posts (snakerl.arenas), its field centred at
     ``field_position`` of the start-goal segment and turned along it; each coordinate gets N(0, noise_std) noise
-    clipped to +-noise_clip."""
+    clipped to +-noise_clip. ``rng``: numpy's Generator, or :class:`~snakerl.env.arrays.TorchDraws` for torch
+    arrays (a layout places its posts on the host, from its ``host`` generator)."""
+    xp = namespace(start)
     ob = cfg.obstacles
-    local = LAYOUTS[ob.layout].place(ob, start.shape[0], rng)  # (along, across)
+    local = LAYOUTS[ob.layout].place(ob, start.shape[0], getattr(rng, "host", rng))  # (along, across)
+    if xp is not np:
+        local = xp.asarray(np.ascontiguousarray(local), dtype=start.dtype, device=start.device)
     direction = goal - start
-    direction /= np.linalg.norm(direction, axis=-1, keepdims=True)
-    normal = np.stack((-direction[:, 1], direction[:, 0]), axis=-1)
+    direction = direction / xp.linalg.vector_norm(direction, axis=-1, keepdims=True)
+    normal = xp.stack((-direction[:, 1], direction[:, 0]), axis=-1)
     centre = start + ob.field_position * (goal - start)
     points = centre[:, None] + local[..., :1] * direction[:, None] + local[..., 1:] * normal[:, None]
-    noise = np.clip(ob.noise_std * rng.standard_normal(points.shape), -ob.noise_clip, ob.noise_clip)
+    noise = xp.clip(ob.noise_std * rng.standard_normal(points.shape), -ob.noise_clip, ob.noise_clip)
     return points + noise
 
 
@@ -61,24 +69,30 @@ class TaskState:
     goal_speed_count: np.ndarray  # entries written to the ring in this task
 
     @classmethod
-    def zeros(cls, n: int, level: int, window: int) -> "TaskState":
-        never = np.full(n, np.iinfo(np.int64).max // 2)
-        """``window``: :func:`gait_window_steps` of the config whose rules will advance this state."""
-        return cls(np.zeros((n, 2)), np.full(n, level), np.zeros(n), np.zeros(n, dtype=np.int64),
-                   np.zeros(n, dtype=np.int64), never, np.zeros((n, window)), np.zeros(n, dtype=np.int64))
+    def zeros(cls, n: int, level: int, window: int, xp=np, device=None) -> "TaskState":
+        """``window``: :func:`gait_window_steps` of the config whose rules will advance this state; ``xp`` and
+        ``device``: where the state lives (numpy, or torch on the physics' device)."""
+        def full(shape, value, dtype):
+            return xp.full(shape, value, dtype=dtype, device=device)
 
-    def new_task(self, mask: np.ndarray) -> None:
+        f64, i64 = xp.float64, xp.int64
+        return cls(full((n, 2), 0.0, f64), full((n,), level, i64), full((n,), 0.0, f64), full((n,), 0, i64),
+                   full((n,), 0, i64), full((n,), NEVER, i64), full((n, window), 0.0, f64), full((n,), 0, i64))
+
+    def new_task(self, mask) -> None:
         """Clear the timers and the goal-speed history of the snakes in ``mask`` (their goal changed)."""
-        self.jam_timer[mask] = 0.0
-        self.miss_count[mask] = 0
-        self.since_contact[mask] = np.iinfo(np.int64).max // 2
-        self.goal_speed_history[mask] = 0.0
-        self.goal_speed_count[mask] = 0
+        xp = namespace(mask)
+        self.jam_timer = xp.where(mask, 0.0, self.jam_timer)
+        self.miss_count = xp.where(mask, 0, self.miss_count)
+        self.since_contact = xp.where(mask, NEVER, self.since_contact)
+        self.goal_speed_history = xp.where(rows_of(mask, self.goal_speed_history), 0.0, self.goal_speed_history)
+        self.goal_speed_count = xp.where(mask, 0, self.goal_speed_count)
 
-    def mean_goal_speed(self) -> np.ndarray:
+    def mean_goal_speed(self):
         """Mean of the ring over the entries this task has written (at most its window)."""
-        filled = np.minimum(self.goal_speed_count, self.goal_speed_history.shape[1])
-        return self.goal_speed_history.sum(axis=1) / np.maximum(filled, 1)
+        xp = namespace(self.goal_speed_history)
+        filled = xp.minimum(self.goal_speed_count, self.goal_speed_history.shape[1])
+        return xp.sum(self.goal_speed_history, axis=1) / xp.maximum(filled, 1)
 
 
 def gait_window_steps(cfg: EnvConfig) -> int:
@@ -86,32 +100,33 @@ def gait_window_steps(cfg: EnvConfig) -> int:
     return max(1, round((cfg.jam.jam_time + cfg.jam.starvation_time) / cfg.control_dt))
 
 
-def sample_goals(cfg: EnvConfig, position: np.ndarray, heading: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def sample_goals(cfg: EnvConfig, position, heading, rng):
     """Goals at ``goal.distance`` with a deviation angle U(min, max) to either side of the heading."""
+    xp = namespace(position)
     g = cfg.goal
     n = position.shape[0]
-    angle = np.deg2rad(rng.uniform(g.angle_min_deg, g.angle_max_deg, n)) * rng.choice((-1.0, 1.0), n)
+    angle = rng.uniform(g.angle_min_deg, g.angle_max_deg, n) * (math.pi / 180) * rng.choice((-1.0, 1.0), n)
     direction = heading + angle
-    return position + g.distance * np.stack((np.cos(direction), np.sin(direction)), axis=-1)
+    return position + g.distance * xp.stack((xp.cos(direction), xp.sin(direction)), axis=-1)
 
 
-def update_rules(cfg: EnvConfig, task: TaskState, head_contact: np.ndarray, goal_speed: np.ndarray,
-                 reached: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def update_rules(cfg: EnvConfig, task: TaskState, head_contact, goal_speed, reached):
     """Advance the jam/starvation/missing timers one control step; ``goal_speed`` is the centre of mass's
     goal-direction velocity. Returns (jammed, failure code)."""
+    xp = namespace(goal_speed)
     dt, jam = cfg.control_dt, cfg.jam
-    task.since_contact = np.where(head_contact, 0, task.since_contact + 1)
+    task.since_contact = xp.where(head_contact, 0, task.since_contact + 1)
     ring = task.goal_speed_history
-    ring[np.arange(ring.shape[0]), task.goal_speed_count % ring.shape[1]] = goal_speed
-    task.goal_speed_count += 1
+    rows = xp.arange(ring.shape[0], device=getattr(ring, "device", None))
+    ring[rows, task.goal_speed_count % ring.shape[1]] = goal_speed
+    task.goal_speed_count = task.goal_speed_count + 1
     touched = task.since_contact < max(1, round(jam.jam_time / dt))
     stuck = touched & (task.mean_goal_speed() < jam.v0)
-    task.jam_timer = np.where(stuck, task.jam_timer + dt, 0.0)
+    task.jam_timer = xp.where(stuck, task.jam_timer + dt, 0.0)
     jammed = task.jam_timer >= jam.jam_time - 1e-9
-    jammed_for = np.where(jammed, task.jam_timer - jam.jam_time, 0.0)  # time spent jammed so far
-    task.miss_count = np.where(goal_speed < 0, task.miss_count + 1, 0)
-    failure = np.full(goal_speed.shape, FAILURE_NONE)
-    failure[task.miss_count > jam.missing_steps] = FAILURE_MISSED
-    failure[jammed_for >= jam.starvation_time - 1e-9] = FAILURE_STARVATION
-    failure[reached] = FAILURE_NONE
+    jammed_for = xp.where(jammed, task.jam_timer - jam.jam_time, 0.0)  # time spent jammed so far
+    task.miss_count = xp.where(goal_speed < 0, task.miss_count + 1, 0)
+    failure = xp.where(task.miss_count > jam.missing_steps, FAILURE_MISSED, FAILURE_NONE)
+    failure = xp.where(jammed_for >= jam.starvation_time - 1e-9, FAILURE_STARVATION, failure)
+    failure = xp.where(reached, FAILURE_NONE, failure)
     return jammed, failure

@@ -30,6 +30,7 @@ import numpy as np
 
 from snakerl.arenas import obstacle_count
 from snakerl.config import ConfigError, EnvConfig
+from snakerl.env.arrays import namespace
 from snakerl.robot.sensors import sensors_of
 
 GROUND_BIT, BODY_BIT = 1, 2  # wheels collide with the ground, bodies, links (and wheels) with obstacles
@@ -176,8 +177,10 @@ def _sensor_slice(model: mujoco.MjModel, name: str, mujoco_names: list[str], wid
     return slice(start, start + size)
 
 
-def contact_vector(touch: np.ndarray) -> np.ndarray:
-    """Eq. (1): touch [..., 4 (n+1)] in A, B, C, D order -> f [..., 2 (n+1)] = (B - C, D - A) per body."""
-    t = touch.reshape(*touch.shape[:-1], -1, 4)
-    f = np.stack((t[..., 1] - t[..., 2], t[..., 3] - t[..., 0]), axis=-1)
-    return f.reshape(*touch.shape[:-1], -1)
+def contact_vector(touch):
+    """Eq. (1): touch [..., 4 (n+1)] in A, B, C, D order -> f [..., 2 (n+1)] = (B - C, D - A) per body (numpy or
+    torch, snakerl.env.arrays)."""
+    xp = namespace(touch)
+    t = xp.reshape(touch, (*touch.shape[:-1], -1, 4))
+    f = xp.stack((t[..., 1] - t[..., 2], t[..., 3] - t[..., 0]), axis=-1)
+    return xp.reshape(f, (*touch.shape[:-1], -1))
