@@ -71,9 +71,10 @@ class MatsuokaCPG(torch.nn.Module):
         self.dtype = dtype
 
     def initial_state(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        """A small random start: the symmetric point x = y = 0 is an unstable equilibrium."""
-        state = 0.1 * torch.rand(batch, 4, self.n, generator=generator, dtype=self.dtype)
-        return state
+        """A small random start: the symmetric point x = y = 0 is an unstable equilibrium (on the generator's
+        device)."""
+        device = None if generator is None else generator.device
+        return 0.1 * torch.rand(batch, 4, self.n, generator=generator, dtype=self.dtype, device=device)
 
     def rollout(self, state: torch.Tensor, u_e: torch.Tensor, kf: torch.Tensor, steps: int, dt: float
                 ) -> tuple[torch.Tensor, torch.Tensor]:

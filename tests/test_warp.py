@@ -148,3 +148,30 @@ def test_the_cpg_and_pneumatics_on_the_device_follow_the_host_s(env_config, driv
     noisy = [make_env(env_config("free", "env.physics.backend=warp"), num_envs=2, seed=s) for s in (4, 4, 5)]
     heads = [drive(env, action[:2], 5)[1]["head_position"] for env in noisy]
     assert torch.equal(heads[0], heads[1]) and not torch.equal(heads[0], heads[2])
+
+
+@needs_warp
+def test_a_warp_env_step_keeps_its_state_on_the_device_and_reads_nothing_back(env_config, monkeypatch):
+    """On warp the rules run on torch tensors where the physics runs (snakerl.env.arrays): the env's state and
+    outputs are tensors on its device, and between the pool checks a step reads no device array and no tensor's
+    value back to the host (each such read makes a GPU wait)."""
+    import warp as wp
+
+    from snakerl.robot.warp_batch import POOL_CHECK_EVERY
+
+    env = make_env(env_config("train", "env.physics.backend=warp"), num_envs=3, seed=0)
+    td = env.reset()
+    assert env.on_device and all(isinstance(a, torch.Tensor) for a in (env.position, env.obstacles, env.task.goal))
+    action = torch.tensor([[0.7, 0.5, 0.4, 0.5, 0.5]] * 3)
+
+    def read_back(*args, **kwargs):
+        raise AssertionError("a step read a value back to the host")
+
+    for owner, name in ((wp.array, "numpy"), (torch.Tensor, "item"), (torch.Tensor, "tolist"),
+                        (torch.Tensor, "__bool__"), (torch.Tensor, "numpy"), (torch.Tensor, "cpu")):
+        monkeypatch.setattr(owner, name, read_back)
+    for _ in range(POOL_CHECK_EVERY - 1):
+        td = env._step(td.set("action", action))
+    monkeypatch.undo()
+    assert td["goal"].device == env.device and td["goal"].dtype == torch.float32 and td["failure"].dtype == torch.int64
+    assert (td["head_position"] != 0).all() and env.divergence_count == 0

@@ -9,8 +9,9 @@ wall time of one ``budget=paper`` fictitious-play stage; writes one JSON (with t
 
 Env steps: ``SnakeEnv.step`` in the train scenario (posts) with a balanced open-loop CPG action, after
 ``--warmup`` untimed steps (kernel loading, the CUDA graph's capture); on warp the CPG and the pneumatics run on
-the device inside each window; ``window_ms_per_step`` is the physics window with its transfers, ``host_ms_per_step``
-the rest of an env step (task rules, reward, observations, TensorDict), which runs on the host. Physics steps: as many windows of the host's torques for the same action, stepped
+the device inside each window, and the task rules, reward and observations on torch tensors there;
+``window_ms_per_step`` is the physics window, ``host_ms_per_step`` the rest of an env step (the rules, the TensorDict,
+Python's own time). Physics steps: as many windows of the host's torques for the same action, stepped
 through ``env.physics.step`` on from the env's state, times K per window, times the snakes. ``--mujoco`` adds MuJoCo's C engine (``BatchPhysics``, ``--threads`` threads) at the same sizes.
 
 The fictitious-play stage runs through the CLI in a fresh run directory, after a short pretraining that only
@@ -65,8 +66,9 @@ def throughput(backend: str, device: str, num_envs: int, steps: int, warmup: int
     env_seconds = time.perf_counter() - start
     window_seconds = window()
     # the physics alone: windows of the host's torques for the same action, stepped on from the env's state (on
-    # warp the env makes its torques on the device, so there are none to record)
-    torques = [env._window_torques(*env._inputs(action))[0] for _ in range(steps)]
+    # warp the env makes its torques on the device, so a C engine env's CPG and pneumatics make them)
+    host = make_env("train", num_envs=num_envs, overrides=["env.num_threads=1"]) if env.on_device else env
+    torques = [host._window_torques(*host._inputs(action))[0] for _ in range(steps)]
     start = time.perf_counter()
     for torque in torques:
         env.physics.step(torque)

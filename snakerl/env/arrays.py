@@ -51,3 +51,8 @@ class TorchDraws:
         t = self.torch
         index = t.randint(len(values), (size,), generator=self.generator, device=self.device)
         return t.as_tensor(values, dtype=t.float64, device=self.device)[index]
+
+
+def to_numpy(x) -> np.ndarray:
+    """A host copy of an env array for host code (recordings, figures): numpy's, or a tensor's from any device."""
+    return np.array(x.cpu() if hasattr(x, "cpu") else x)

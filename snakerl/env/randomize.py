@@ -32,6 +32,7 @@ import torch
 from torchrl.data import Unbounded
 
 from snakerl.config import RANDOMIZED, EnvConfig
+from snakerl.env.arrays import TorchDraws, namespace
 from snakerl.robot.batch import BatchPhysics
 from snakerl.robot.builder import SnakeModel
 from snakerl.robot.pneumatics import Pneumatics, lag_alpha
@@ -71,9 +72,14 @@ class World:
             self.links = [list(snake.link_bodies[i * s:(i + 1) * s]) for i in range(r.n_links)]
             self.mass, self.inertia = model.body_mass.copy(), model.body_inertia.copy()
 
-    def seed(self, seed: int) -> None:
-        """The draws' generator for env seed ``seed``: a stream of its own, so no other stream moves."""
+    def seed(self, seed: int, device=None) -> None:
+        """The draws' generator for env seed ``seed``: a stream of its own, so no other stream moves. With a
+        ``device`` (the rules run there) the touch sensors' noise comes from a torch generator of its own there."""
         self.rng = np.random.default_rng([seed, STREAM])
+        self.device = device
+        noise_seed = int(np.random.default_rng([seed, STREAM, 1]).integers(2**62))  # the draws' stream stays
+        self.sensor_noise = self.rng if device is None else TorchDraws(noise_seed, device)
+        self._device_values = None
 
     def draw(self, mask: np.ndarray) -> None:
         """New worlds for the snakes in ``mask`` (their reset), in ``RANDOMIZED`` order."""
@@ -98,6 +104,7 @@ class World:
             for i in rows:
                 self._apply(i)
             self.physics.models_changed()
+        self._device_values = None
 
     def _apply(self, i: int) -> None:
         """Snake ``i``'s drawn physical values into its model copy."""
@@ -122,6 +129,7 @@ class World:
         speed = side * self.values["push_speed"][:, 0]
         if not hit.any():
             return
+        heading = np.asarray(torch.as_tensor(heading).cpu())  # a push writes the host's copy of the state
         start = self.physics.qvel_slice.start  # the root free joint: linear velocity (world frame) first
         state = self.physics.state  # warp's is a copy of the device's: written back whole
         state[hit, start] -= speed[hit] * np.sin(heading[hit])
@@ -132,8 +140,9 @@ class World:
         """The touch readings [N, 4(n+1)] as the snakes' noisy sensors with a dead band report them."""
         if not self.enabled or (self.cfg.touch_noise is None and self.cfg.touch_threshold is None):
             return touch
-        noisy = np.maximum(touch + self.values["touch_noise"] * self.rng.standard_normal(touch.shape), 0.0)
-        return np.where(noisy > self.values["touch_threshold"], noisy, 0.0)
+        xp, v = namespace(touch), self._values_here()
+        noisy = xp.maximum(touch + v["touch_noise"] * self.sensor_noise.standard_normal(touch.shape), 0.0)
+        return xp.where(noisy > v["touch_threshold"], noisy, 0.0)
 
     def specs(self, batch: torch.Size) -> dict:
         if not self.enabled:
@@ -141,5 +150,16 @@ class World:
         return {key: Unbounded(shape=(*batch, self.values[name].shape[1]), dtype=torch.float32)
                 for name, key in WORLD_KEYS.items()}
 
-    def observed(self) -> dict[str, np.ndarray]:
-        return {key: self.values[name].copy() for name, key in WORLD_KEYS.items()} if self.enabled else {}
+    def observed(self) -> dict:
+        if not self.enabled:
+            return {}
+        values = self._values_here()
+        return {key: values[name] if self.device is not None else values[name].copy() for name, key in WORLD_KEYS.items()}
+
+    def _values_here(self) -> dict:
+        """The draws where the rules run: ``values`` on the host, their copy on the device (made after a draw)."""
+        if self.device is None:
+            return self.values
+        if self._device_values is None:
+            self._device_values = {name: torch.as_tensor(v, device=self.device) for name, v in self.values.items()}
+        return self._device_values

@@ -2,10 +2,12 @@
 
 One step: the action (tonic inputs u^e for the n links and K_f, or n chamber commands when
 ``actuation: direct``) is held for ``control_dt``. The CPG output and the chamber torques for the whole
-window are computed first for all snakes in torch; then MuJoCo steps all snakes on a thread pool; then the
+window are computed first for all snakes in numpy; then MuJoCo steps all snakes on a thread pool; then the
 sensors, the task rules and the APF reward are evaluated in numpy and written to the TensorDict. On the warp
-backend the CPG and the pneumatics run on the Warp device inside the physics window instead (``DeviceActuation``);
-there ``cpg_state`` and ``pressure`` only hold the reset values the device starts from.
+backend everything stays on the Warp device: the CPG and the pneumatics run inside the physics window
+(``DeviceActuation``), and the same rules run on torch tensors there (snakerl.env.arrays), so the env's state, its
+outputs and its device are the physics' (no copy to the host per step; a reset brings its mask to the host only
+for the world draws of ``env.randomize``). There ``cpg_state`` and ``pressure`` are not used.
 
 Observations (Section III-B's zeta, by name), for n links:
 
@@ -35,6 +37,8 @@ the goal negative for 60 steps" almost never hold.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -44,7 +48,7 @@ from torchrl.envs import EnvBase
 from snakerl.config import EnvConfig
 from snakerl.cpg import MatsuokaCPG
 from snakerl.env import reward as apf
-from snakerl.env.arrays import namespace
+from snakerl.env.arrays import TorchDraws, namespace, rows_of
 from snakerl.env.randomize import World
 from snakerl.env.task import (FAILURE_NONE, TaskState, gait_window_steps, obstacle_field, sample_goals, update_rules,
                               wrap_angle)
@@ -60,6 +64,7 @@ VECTOR_KEYS = ("goal", "curvature", "contact", "nearest_obstacle", "contact_forc
                "r_rep")
 
 
+ACTION_CHECK_EVERY = 50  # device steps between reads of the non-finite-action flag
 OBSERVATION_KEYS = ("goal", "curvature", "contact", "nearest_obstacle")  # the float observations a policy reads
 
 
@@ -100,34 +105,70 @@ class SnakeEnv(EnvBase):
     batch_locked = True
 
     def __init__(self, cfg: EnvConfig, num_envs: int = 1, seed: int = 0):
-        super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
+        on_device = cfg.physics.backend == "warp"
+        super().__init__(batch_size=torch.Size([num_envs]), device=cfg.physics.device if on_device else "cpu")
         self.cfg = cfg
         self.n = cfg.robot.n_links
         self.num_envs = num_envs
         self.snake = build_snake(cfg)
-        if cfg.physics.backend == "warp":
-            from snakerl.robot.warp_batch import WarpBatchPhysics  # imports Warp: only where it is used
+        self.on_device = on_device  # the rules run in torch on the physics' device (else numpy on the host)
+        if on_device:
+            from array_api_compat import torch as xp
+
+            from snakerl.robot.warp_batch import DeviceActuation, WarpBatchPhysics  # imports Warp where it is used
 
             p = cfg.physics
             self.physics = WarpBatchPhysics(self.snake, num_envs, p.device, p.nconmax, p.njmax)
         else:
+            xp = np
             self.physics = BatchPhysics(self.snake, num_envs, cfg.num_threads)
+        self.xp = xp
         self.cpg = MatsuokaCPG(cfg.cpg, self.n)
         self.pneumatics = Pneumatics(cfg.robot.pneumatics, cfg.physics_dt)
         self.actuation = None  # warp: the CPG and the pneumatics run on the device, inside the physics window
-        if cfg.physics.backend == "warp":
-            from snakerl.robot.warp_batch import DeviceActuation
-
+        if on_device:
             self.actuation = DeviceActuation(cfg.cpg, self.pneumatics, cfg.physics_dt, num_envs, self.n,
                                              use_cpg=cfg.actuation == "cpg")
             self.physics.drive(self.actuation)
         self.world = World(cfg, self.snake, self.physics, self.pneumatics, num_envs)  # env.randomize
-        self.radii = np.asarray(cfg.goal.accept_radii, dtype=np.float64)
+        self.radii = self._array(cfg.goal.accept_radii)
         self.reward_terms = {name: (apf.REWARD_TERMS[name], weight) for name, weight in cfg.reward.terms.items()}
-        self.divergence_count = 0
+        self._divergences = 0
+        self._divergences_device = None  # on the device: a running count there, read when asked for
+        self._bad_action, self._steps_unchecked = None, 0  # on the device: see _check_action
         self._make_specs()
         self._set_seed(seed)
         self._allocate()
+
+    def _array(self, value, dtype=None):
+        """``value`` as an array where the rules run (numpy, or a tensor on the device), float64 by default."""
+        return self.xp.asarray(value, dtype=dtype or self.xp.float64, device=self.device if self.on_device else None)
+
+    def _full(self, shape, value, dtype=None):
+        return self.xp.full(shape, value, dtype=dtype or self.xp.float64,
+                            device=self.device if self.on_device else None)
+
+    def _take(self, a, mask):
+        """The rows a masked update computes from: the masked ones on the host (its random streams draw for those
+        alone), every row on the device (no wait for the mask's count)."""
+        return a[mask] if not self.on_device else a
+
+    def _put(self, a, mask, value):
+        """``a`` with its rows in ``mask`` replaced by ``value`` (computed from :meth:`_take`'s rows)."""
+        if not self.on_device:
+            a[mask] = value
+            return a
+        return self.xp.where(rows_of(mask, a), value, a)
+
+    @property
+    def divergence_count(self) -> int:
+        """Snakes that diverged (and were reset) since the env was made; on the device a read waits for it."""
+        extra = 0 if self._divergences_device is None else int(self._divergences_device)
+        return self._divergences + extra
+
+    @divergence_count.setter
+    def divergence_count(self, value: int) -> None:
+        self._divergences, self._divergences_device = int(value), None
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
@@ -162,20 +203,24 @@ class SnakeEnv(EnvBase):
         seed = 0 if seed is None else int(seed)
         self.rng = np.random.default_rng(seed)
         self.torch_rng = torch.Generator().manual_seed(seed)
-        self.world.seed(seed)
+        self.draws = TorchDraws(seed, self.device) if self.on_device else self.rng  # goals and obstacle fields
+        self.world.seed(seed, self.device if self.on_device else None)
 
     def _allocate(self) -> None:
         n, N = self.n, self.num_envs
-        self.task = TaskState.zeros(N, self.cfg.goal.level, gait_window_steps(self.cfg))
-        self._cpg = self.cpg.initial_state(N, self.torch_rng).numpy()
-        self.cpg_state = torch.from_numpy(self._cpg)  # a view: the step updates self._cpg in place
-        self._pressure = np.zeros((N, 2, n))
-        self.pressure = torch.from_numpy(self._pressure)
-        self.position = np.zeros((N, 2))
-        self.heading = np.zeros(N)
-        self.rho = np.zeros(N)
-        self.theta = np.zeros(N)
-        self.obstacles = np.zeros((N, self.snake.n_obstacles, 2))
+        device = self.device if self.on_device else None
+        self.task = TaskState.zeros(N, self.cfg.goal.level, gait_window_steps(self.cfg), self.xp, device)
+        start = self.cpg.initial_state(N, self.torch_rng)  # drawn on both paths: the streams after it are alike
+        if not self.on_device:
+            self._cpg = start.numpy()
+            self.cpg_state = torch.from_numpy(self._cpg)  # a view: the step updates self._cpg in place
+            self._pressure = np.zeros((N, 2, n))
+            self.pressure = torch.from_numpy(self._pressure)
+        self.position = self._full((N, 2), 0.0)
+        self.heading = self._full((N,), 0.0)
+        self.rho = self._full((N,), 0.0)
+        self.theta = self._full((N,), 0.0)
+        self.obstacles = self._full((N, self.snake.n_obstacles, 2), 0.0)
         self.held = np.zeros(N, dtype=bool)
 
     def hold(self, mask: np.ndarray | None) -> None:
@@ -195,81 +240,101 @@ class SnakeEnv(EnvBase):
         self.task.level[:] = level
 
     # ------------------------------------------------------------------ task plumbing
-    def _new_tasks(self, mask: np.ndarray) -> None:
+    def _new_tasks(self, mask) -> None:
         """Sample a goal and an obstacle field for the snakes in ``mask`` from their current pose."""
-        if not mask.any():
+        if not self.on_device and not mask.any():
             return
-        goals = sample_goals(self.cfg, self.position[mask], self.heading[mask], self.rng)
-        self.task.goal[mask] = goals
+        position = self._take(self.position, mask)
+        goals = sample_goals(self.cfg, position, self._take(self.heading, mask), self.draws)
+        self.task.goal = self._put(self.task.goal, mask, goals)
         self.task.new_task(mask)
         if self.snake.n_obstacles:
-            field = obstacle_field(self.cfg, self.position[mask], goals, self.rng)
-            self.obstacles[mask] = field
-            self.physics.obstacles[mask, :, :2] = field
-            self.physics.obstacles[mask, :, 2] = 0.0
+            field = obstacle_field(self.cfg, position, goals, self.draws)
+            self.obstacles = self._put(self.obstacles, mask, field)
+            if self.on_device:
+                self.physics.place_obstacles(mask, field)
+            else:
+                self.physics.obstacles[mask, :, :2] = field
+                self.physics.obstacles[mask, :, 2] = 0.0
         rho, theta = self._goal_geometry()
-        self.rho[mask], self.theta[mask] = rho[mask], theta[mask]
+        self.rho = self._put(self.rho, mask, self._take(rho, mask))
+        self.theta = self._put(self.theta, mask, self._take(theta, mask))
 
-    def _goal_geometry(self) -> tuple[np.ndarray, np.ndarray]:
+    def _goal_geometry(self):
+        xp = self.xp
         to_goal = self.task.goal - self.position
-        rho = np.linalg.norm(to_goal, axis=1)
-        theta = wrap_angle(np.arctan2(to_goal[:, 1], to_goal[:, 0]) - self.heading)
+        rho = xp.linalg.vector_norm(to_goal, axis=1)
+        theta = wrap_angle(xp.atan2(to_goal[:, 1], to_goal[:, 0]) - self.heading)
         return rho, theta
 
-    def _nearest_obstacle(self) -> tuple[np.ndarray, np.ndarray]:
+    def _nearest_obstacle(self):
+        xp = self.xp
         if self.snake.n_obstacles == 0:
-            return np.full(self.num_envs, np.inf), np.zeros(self.num_envs)
+            return self._full((self.num_envs,), math.inf), self._full((self.num_envs,), 0.0)
         diff = self.obstacles - self.position[:, None, :]
-        dist = np.linalg.norm(diff, axis=-1) - self.cfg.obstacles.radius
-        j = dist.argmin(axis=1)
-        rows = np.arange(self.num_envs)
-        angle = wrap_angle(np.arctan2(diff[rows, j, 1], diff[rows, j, 0]) - self.heading)
-        return np.maximum(dist[rows, j], 0.0), angle
+        dist = xp.linalg.vector_norm(diff, axis=-1) - self.cfg.obstacles.radius
+        j = xp.argmin(dist, axis=1)[:, None]
+        nearest = xp.take_along_axis(diff, j[..., None], axis=1)[:, 0]
+        angle = wrap_angle(xp.atan2(nearest[:, 1], nearest[:, 0]) - self.heading)
+        return xp.maximum(xp.take_along_axis(dist, j, axis=1)[:, 0], 0.0), angle
 
-    def _reset_snakes(self, mask: np.ndarray) -> None:
-        self.world.draw(mask)
-        self.physics.reset(mask)
-        count = int(mask.sum())
-        self.cpg_state[torch.from_numpy(mask)] = self.cpg.initial_state(count, self.torch_rng)
-        self.pressure[torch.from_numpy(mask)] = 0.0
-        if self.actuation is not None:
-            self.actuation.reset(mask, self._cpg[mask])
-        qpos = self.physics.qpos
-        self.position[mask] = qpos[mask, :2]
-        self.heading[mask] = heading_of(qpos[mask])  # straight after a reset
-        self.task.steps[mask] = 0
+    def _reset_snakes(self, mask, diverged: bool = False) -> None:
+        """A new episode for the snakes in ``mask``. On the device, snakes that ``diverged`` (the physics restarted
+        them there) keep their drawn world until their episode's reset (the draws are the host's) and start their
+        CPG from the device's own generator (the host's draws for the explicit resets alone)."""
+        if not self.on_device:
+            self.world.draw(mask)
+            self.physics.reset(mask)
+            count = int(mask.sum())
+            self.cpg_state[torch.from_numpy(mask)] = self.cpg.initial_state(count, self.torch_rng)
+            self.pressure[torch.from_numpy(mask)] = 0.0
+            qpos = self.physics.qpos
+        else:
+            self.physics.reset(mask)
+            generator = self.draws.generator if diverged else self.torch_rng
+            start = self.cpg.initial_state(self.num_envs, generator).to(self.device)
+            self.actuation.reset(mask, start)
+            qpos = self.physics.device_qpos()
+        self.position = self._put(self.position, mask, self._take(qpos[:, :2], mask))
+        self.heading = self._put(self.heading, mask, heading_of(self._take(qpos, mask)))  # straight after a reset
+        self.task.steps = self._put(self.task.steps, mask, 0)
         self._new_tasks(mask)
 
     # ------------------------------------------------------------------ EnvBase API
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
+        xp, N = self.xp, self.num_envs
         if tensordict is not None and "_reset" in tensordict.keys():
-            mask = tensordict.get("_reset").reshape(self.num_envs).cpu().numpy().astype(bool)
+            mask = tensordict.get("_reset").reshape(N)
+            mask = mask.to(self.device) if self.on_device else mask.cpu().numpy().astype(bool)
         else:
-            mask = np.ones(self.num_envs, dtype=bool)
+            mask = self._full((N,), True, xp.bool)
+        if self.on_device and self.world.enabled:
+            self.world.draw(mask.cpu().numpy())  # the draws are the host's: one wait per reset
         self._reset_snakes(mask)
-        N, zeros, no = self.num_envs, np.zeros(self.num_envs), np.zeros(self.num_envs, dtype=bool)
-        out = self._observe(np.zeros((N, 4 * (self.n + 1))), np.zeros((N, self.n)), np.zeros((N, self.n)), zeros,
-                            zeros, np.zeros((N, 2)))
-        out["velocity"], out["goal_velocity"], out["head_contact"] = np.zeros((N, 2)), zeros, no
-        out.update(self.physics.zero_readings(N))
-        out.update(self._flags(no, no, np.zeros(N, dtype=np.int64), no))
+        zeros, no = self._full((N,), 0.0), self._full((N,), False, xp.bool)
+        out = self._observe(self._full((N, 4 * (self.n + 1)), 0.0), self._full((N, self.n), 0.0),
+                            self._full((N, self.n), 0.0), zeros, zeros, self._full((N, 2), 0.0),
+                            {name: self._array(r) for name, r in self.physics.zero_readings(N).items()})
+        out["velocity"], out["goal_velocity"], out["head_contact"] = self._full((N, 2), 0.0), zeros, no
+        out.update(self._flags(no, no, self._full((N,), 0, xp.int64), no))
         out["is_init"] = mask
         out.update({"r_goal": zeros, "r_att": zeros, "r_rep": zeros,
                     **{f"r_{name}": zeros for name in self.reward_terms},
-                    "tonic_input": np.full((self.num_envs, self.n), 0.5),
-                    "kf": np.full((self.num_envs, 1), self.cfg.cpg.kf_max)})
-        done = torch.zeros(self.num_envs, 1, dtype=torch.bool)
+                    "tonic_input": self._full((N, self.n), 0.5), "kf": self._full((N, 1), self.cfg.cpg.kf_max)})
+        done = torch.zeros(N, 1, dtype=torch.bool, device=self.device)
         return self._to_tensordict(out, done=done, terminated=done.clone(), truncated=done.clone())
 
-    def _inputs(self, action: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    def _inputs(self, action: torch.Tensor):
         """The action as (u_e [N, n], K_f [N, 1], the chamber commands [N, n] or None), clipped to their ranges."""
-        act = action.detach().to(torch.float64).numpy()
-        if self.cfg.actuation == "cpg":  # np.minimum/maximum: np.clip's Python wrapper costs more than the maths
-            u_e = np.minimum(np.maximum(act[:, : self.n], 0.0), 1.0)
-            kf = np.minimum(np.maximum(act[:, self.n:], self.cfg.cpg.kf_min), self.cfg.cpg.kf_max)
+        xp = self.xp
+        act = action.detach().to(torch.float64)
+        act = act if self.on_device else act.numpy()
+        if self.cfg.actuation == "cpg":  # minimum/maximum: np.clip's Python wrapper costs more than the maths
+            u_e = xp.minimum(xp.maximum(act[:, : self.n], 0.0), 1.0)
+            kf = xp.minimum(xp.maximum(act[:, self.n:], self.cfg.cpg.kf_min), self.cfg.cpg.kf_max)
             return u_e, kf, None
-        return np.full((self.num_envs, self.n), 0.5), np.full((self.num_envs, 1), np.nan), \
-            np.minimum(np.maximum(act, -1.0), 1.0)
+        return self._full((self.num_envs, self.n), 0.5), self._full((self.num_envs, 1), math.nan), \
+            xp.minimum(xp.maximum(act, -1.0), 1.0)
 
     def _window_torques(self, u_e: np.ndarray, kf: np.ndarray, command: np.ndarray | None
                         ) -> tuple[np.ndarray, np.ndarray]:
@@ -291,27 +356,32 @@ class SnakeEnv(EnvBase):
         self._pressure[...] = pressure
         return torque, psi_end
 
-    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get("action")
-        if not np.isfinite(action.detach().numpy()).all():  # numpy's check costs a tenth of torch's here
-            raise ValueError("action contains NaN or inf: every entry must be finite")
+    def _physics_window(self, action: torch.Tensor):
+        """One control window: the clipped inputs and what the physics brings back, where the rules run."""
         u_e, kf, command = self._inputs(action)
         active = ~self.held if self.held.any() else None
-        if self.actuation is not None:  # the window's torques are made on the device
+        if self.on_device:  # the window's torques are made on the device
+            self._check_action(action)
             seed = int(torch.randint(2**31 - 1, (), generator=self.torch_rng))
             self.world.push(self.heading, ~self.held)
-            touch, com_velocity, curvature_rad, psi_end = self.physics.step_actuated(
-                self.cfg.substeps, u_e, kf, command, seed, active)
-        else:
-            torque, psi_end = self._window_torques(u_e, kf, command)
-            self.world.push(self.heading, ~self.held)
-            touch, com_velocity, curvature_rad = self.physics.step(torque, active)
-        diverged = self.physics.diverged
+            w = self.physics.step_actuated(self.cfg.substeps, u_e, kf, command, seed, active)
+            return u_e, kf, w.touch, w.com_velocity, w.curvature, w.psi, w.qpos, w.diverged, w.readings
+        if not np.isfinite(action.detach().numpy()).all():  # numpy's check costs a tenth of torch's here
+            raise ValueError("action contains NaN or inf: every entry must be finite")
+        torque, psi_end = self._window_torques(u_e, kf, command)
+        self.world.push(self.heading, ~self.held)
+        touch, com_velocity, curvature_rad = self.physics.step(torque, active)
+        p = self.physics
+        return u_e, kf, touch, com_velocity, curvature_rad, psi_end, p.qpos, p.diverged, p.readings
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        xp = self.xp
+        (u_e, kf, touch, com_velocity, curvature_rad, psi_end, qpos, diverged,
+         readings) = self._physics_window(tensordict.get("action"))
         dt = self.cfg.control_dt
 
-        qpos = self.physics.qpos
         velocity = com_velocity[:, :2]
-        head_velocity = np.where(diverged[:, None], 0.0, (qpos[:, :2] - self.position) / dt)
+        head_velocity = xp.where(diverged[:, None], 0.0, (qpos[:, :2] - self.position) / dt)
         self.position[:], self.heading[:] = qpos[:, :2], heading_of(qpos, curvature_rad)
         rho, theta = self._goal_geometry()
         rho_dot, theta_dot = (rho - self.rho) / dt, wrap_angle(theta - self.theta) / dt
@@ -329,42 +399,63 @@ class SnakeEnv(EnvBase):
             for name, (term, weight) in self.reward_terms.items():
                 extra[f"r_{name}"] = term(inputs)
                 total = total + weight * extra[f"r_{name}"]
-        to_goal = (self.task.goal - self.position) / np.maximum(rho, 1e-9)[:, None]
-        head_contact = touch[:, :4].sum(axis=1) > 0
-        goal_velocity = (velocity * to_goal).sum(1)
+        to_goal = (self.task.goal - self.position) / xp.maximum(rho, 1e-9)[:, None]
+        head_contact = xp.sum(touch[:, :4], axis=1) > 0
+        goal_velocity = xp.sum(velocity * to_goal, axis=1)
         jammed, failure = update_rules(self.cfg, self.task, head_contact, goal_velocity, reached)
         self.task.steps += 1
         truncated = self.task.steps >= self.cfg.episode_steps
 
-        if diverged.any():
-            self.divergence_count += int(diverged.sum())
-            self._reset_snakes(diverged)
-            rho_dot[diverged] = theta_dot[diverged] = 0.0
-            total[diverged] = 0.0
+        if self.on_device or diverged.any():  # the device does it for every snake, without asking which
+            self._count_divergences(diverged)
+            self._reset_snakes(diverged, diverged=True)
+            rho_dot = xp.where(diverged, 0.0, rho_dot)
+            theta_dot = xp.where(diverged, 0.0, theta_dot)
+            total = xp.where(diverged, 0.0, total)
         ended = reached | (failure != FAILURE_NONE) if self.cfg.failures_end_tasks else reached
         self._new_tasks(ended & ~diverged)
 
-        out = self._observe(touch, curvature_rad, psi_end, rho_dot, theta_dot, head_velocity)
+        out = self._observe(touch, curvature_rad, psi_end, rho_dot, theta_dot, head_velocity, readings)
         out["velocity"], out["goal_velocity"], out["head_contact"] = velocity, goal_velocity, head_contact
         out.update(self._flags(jammed, reached, failure, diverged))
         out["is_init"] = diverged
         out.update({"r_goal": r_goal, "r_att": r_att, "r_rep": r_rep, **extra, "tonic_input": u_e, "kf": kf})
         out["reward"] = total
-        done = torch.from_numpy(truncated).unsqueeze(-1)
+        done = torch.as_tensor(truncated, device=self.device).unsqueeze(-1)
         return self._to_tensordict(out, done=done, terminated=torch.zeros_like(done), truncated=done.clone())
 
+    def _check_action(self, action: torch.Tensor) -> None:
+        """On the device: the non-finite check of every action, read every ``ACTION_CHECK_EVERY`` steps (a read
+        waits for the device); a non-finite action meanwhile diverges its snake, which restarts alone."""
+        bad = ~torch.isfinite(action).all()
+        self._bad_action = bad if self._bad_action is None else self._bad_action | bad
+        self._steps_unchecked += 1
+        if self._steps_unchecked >= ACTION_CHECK_EVERY:
+            flagged, self._bad_action, self._steps_unchecked = bool(self._bad_action), None, 0
+            if flagged:
+                raise ValueError(f"action contained NaN or inf in the last {ACTION_CHECK_EVERY} steps: every entry "
+                                 "must be finite")
+
+    def _count_divergences(self, diverged) -> None:
+        if not self.on_device:
+            self._divergences += int(diverged.sum())
+            return
+        count = diverged.sum()
+        self._divergences_device = count if self._divergences_device is None else self._divergences_device + count
+
     # ------------------------------------------------------------------ outputs
-    def _observe(self, touch, curvature_rad, psi, rho_dot, theta_dot, velocity) -> dict:
+    def _observe(self, touch, curvature_rad, psi, rho_dot, theta_dot, velocity, readings) -> dict:
+        xp = self.xp
         kappa = curvature_rad / self.cfg.robot.link_length
         f = contact_vector(self.world.sense(touch))
         d_o, angle_o = self._nearest_obstacle()
-        event = (np.linalg.norm(f, axis=1) > 0) | (d_o < self.cfg.event.detection_distance)
-        goal = np.stack((self.rho, rho_dot, self.theta, theta_dot), axis=1)
-        nearest = np.stack((np.minimum(d_o, self.cfg.obstacle_sensing_range), angle_o), axis=1)
-        return {"goal": goal, "curvature": kappa, "contact": np.tanh(f / self.cfg.contact_scale),
+        event = (xp.linalg.vector_norm(f, axis=1) > 0) | (d_o < self.cfg.event.detection_distance)
+        goal = xp.stack((self.rho, rho_dot, self.theta, theta_dot), axis=1)
+        nearest = xp.stack((xp.minimum(d_o, self.cfg.obstacle_sensing_range), angle_o), axis=1)
+        return {"goal": goal, "curvature": kappa, "contact": xp.tanh(f / self.cfg.contact_scale),
                 "nearest_obstacle": nearest, "contact_force": f, "cpg_output": psi,
-                "head_position": self.position.copy(), "head_velocity": velocity,
-                "goal_position": self.task.goal.copy(), "event": event, **self.physics.readings,
+                "head_position": xp.asarray(self.position, copy=True), "head_velocity": velocity,
+                "goal_position": xp.asarray(self.task.goal, copy=True), "event": event, **readings,
                 **self.world.observed()}
 
     @staticmethod
@@ -372,17 +463,15 @@ class SnakeEnv(EnvBase):
         return {"jammed": jammed, "goal_reached": reached, "failure": failure, "diverged": diverged}
 
     def _to_tensordict(self, out: dict, **done) -> TensorDictBase:
-        """One fresh tensor per key (float32, bool, or int64 for ``failure``), [N, width]."""
+        """One fresh tensor per key (float32, bool, or int64 for ``failure``), [N, width], on the env's device."""
         data = {}
         for key, value in out.items():
-            value = np.asarray(value)
-            if value.ndim == 1:
-                value = value[:, None]
-            if value.dtype == np.bool_:
-                data[key] = torch.from_numpy(np.array(value))
-            elif key == "failure":
-                data[key] = torch.from_numpy(value.astype(np.int64))
-            else:
-                data[key] = torch.from_numpy(value.astype(np.float32))
+            if not self.on_device:
+                value = np.asarray(value)
+                value = torch.from_numpy(np.array(value) if value.dtype == np.bool_ else value.astype(
+                    np.int64 if key == "failure" else np.float32))
+            elif value.dtype != torch.bool:
+                value = value.to(torch.int64 if key == "failure" else torch.float32)
+            data[key] = value[:, None] if value.ndim == 1 else value
         data.update(done)
-        return TensorDict(data, batch_size=self.batch_size)
+        return TensorDict(data, batch_size=self.batch_size, device=self.device if self.on_device else None)

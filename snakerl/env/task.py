@@ -45,7 +45,7 @@ def obstacle_field(cfg: EnvConfig, start, goal, rng):
     ob = cfg.obstacles
     local = LAYOUTS[ob.layout].place(ob, start.shape[0], getattr(rng, "host", rng))  # (along, across)
     if xp is not np:
-        local = xp.asarray(np.ascontiguousarray(local), dtype=start.dtype, device=start.device)
+        local = xp.asarray(np.array(local), dtype=start.dtype, device=start.device)
     direction = goal - start
     direction = direction / xp.linalg.vector_norm(direction, axis=-1, keepdims=True)
     normal = xp.stack((-direction[:, 1], direction[:, 0]), axis=-1)

@@ -37,6 +37,7 @@ from matplotlib.patches import Circle  # noqa: E402
 from snakerl import make_env  # noqa: E402
 from snakerl.arenas import field_name  # noqa: E402
 from snakerl.config import Config, EnvConfig  # noqa: E402
+from snakerl.env.arrays import to_numpy  # noqa: E402
 from snakerl.training.checkpoint import load, write_text_atomic  # noqa: E402
 from snakerl.training.loop import CHECKPOINT  # noqa: E402
 
@@ -202,8 +203,9 @@ def first_tasks(env_cfg: EnvConfig, tests: int, max_steps: int, seed: int) -> di
     ``run_tests(env_cfg, ..., tests, max_steps, seed)``: its env's first reset, repeated."""
     env = make_env(replace(env_cfg, episode_steps=max_steps + 1), num_envs=tests, seed=seed)
     env.reset()
-    return {"start": env.position.copy(), "goal": env.task.goal.copy(), "radius": env.radii[env.task.level].copy(),
-            "obstacles": env.obstacles.copy(), "obstacle_radius": env_cfg.obstacles.radius}
+    return {"start": to_numpy(env.position), "goal": to_numpy(env.task.goal),
+            "radius": to_numpy(env.radii[env.task.level]), "obstacles": to_numpy(env.obstacles),
+            "obstacle_radius": env_cfg.obstacles.radius}
 
 
 def _phase_frames(run: Path) -> dict[str, float]:

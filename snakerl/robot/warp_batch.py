@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import logging
 import warnings
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
+import torch
 import warp as wp
 
 from snakerl.robot.batch import QVEL_LIMIT, STATE_SPEC, BatchPhysics
@@ -30,6 +32,23 @@ POOL_OVERFLOW = int(mjw.OverflowType.ALL) & ~WORLD_OVERFLOW  # the shared contac
 # actuators' gear) and those mj_setConst derives from them; mujoco_warp reads each as field[world % rows].
 PER_SNAKE_FIELDS = ("geom_friction", "body_mass", "body_inertia", "actuator_gear", "body_subtreemass",
                     "body_invweight0", "dof_invweight0", "tendon_invweight0", "actuator_acc0")
+POOL_CHECK_EVERY = 50  # env windows between reads of the contact pool's overflow flag (sticky): a read waits for
+# the device, so the env's own windows do it only this often
+
+
+class Window(NamedTuple):
+    """What one env window brings back, as float64 (bool for ``diverged``) torch tensors on the physics' device:
+    window means of the touch sensors [N, 4(n+1)] and the centre-of-mass velocity [N, 3], the curvature [N, n] and
+    qpos at the window's end, the CPG's last output psi [N, n], the divergence flags [N] and each registered
+    sensor's window means."""
+
+    touch: torch.Tensor
+    com_velocity: torch.Tensor
+    curvature: torch.Tensor
+    psi: torch.Tensor
+    qpos: torch.Tensor
+    diverged: torch.Tensor
+    readings: dict
 
 
 @wp.func
@@ -174,20 +193,23 @@ class DeviceActuation:
         self.alpha, self.noise_std = wp.zeros(num_envs, dtype=float), wp.zeros(num_envs, dtype=float)
         self.seed = wp.zeros(1, dtype=int)
 
-    def reset(self, mask: np.ndarray, cpg_state: np.ndarray) -> None:
-        """Snakes in ``mask`` start from CPG states [count, 4, n] and empty chambers."""
-        x, y, p = self.x.numpy(), self.y.numpy(), self.pressure.numpy()
-        x[mask], y[mask], p[mask] = cpg_state[:, :2], cpg_state[:, 2:], 0.0
-        for device, host in ((self.x, x), (self.y, y), (self.pressure, p)):
-            device.assign(host)
+    def reset(self, mask: torch.Tensor, cpg_state: torch.Tensor) -> None:
+        """Snakes in ``mask`` [N] (bool, on the device) start from CPG states ``cpg_state`` [N, 4, n] (the other
+        rows are not read) and empty chambers; nothing goes to the host."""
+        rows = mask.reshape(-1, 1, 1)
+        for array, value in ((self.x, cpg_state[:, :2]), (self.y, cpg_state[:, 2:]), (self.pressure, None)):
+            view = wp.to_torch(array)
+            start = torch.zeros_like(view) if value is None else value.to(view)
+            view.copy_(torch.where(rows, start, view))
 
-    def load(self, u_e: np.ndarray, kf: np.ndarray, command: np.ndarray | None, seed: int) -> None:
-        """This window's inputs, and the pneumatics' (possibly per-snake, snakerl.env.randomize) lag and noise."""
+    def load(self, u_e: torch.Tensor, kf: torch.Tensor, command: torch.Tensor | None, seed: int) -> None:
+        """This window's inputs (tensors on the device), and the pneumatics' (possibly per-snake,
+        snakerl.env.randomize) lag and noise, which the host holds and uploads."""
         n = self.num_envs
-        self.u_e.assign(u_e.astype(np.float32))
-        self.kf.assign(kf.reshape(n).astype(np.float32))
+        wp.to_torch(self.u_e).copy_(u_e)
+        wp.to_torch(self.kf).copy_(kf.reshape(n))
         if command is not None:
-            self.command.assign(command.astype(np.float32))
+            wp.to_torch(self.command).copy_(command)
         self.alpha.assign(np.broadcast_to(np.asarray(self.pneumatics.alpha, np.float32).reshape(-1), n))
         self.noise_std.assign(np.broadcast_to(np.asarray(self.pneumatics.noise_std, np.float32).reshape(-1), n))
         self.seed.assign(np.array([seed], dtype=np.int32))
@@ -207,12 +229,13 @@ class DeviceActuation:
 class WarpBatchPhysics:
     """States and obstacle positions [N, n_obstacles, 3] of N snakes, as BatchPhysics, on mujoco_warp.
 
-    ``state`` [N, nstate] (MuJoCo's full-physics layout, float64) is read from and written to the device
-    whole: for tests and benches, not the hot path. ``obstacles`` is a host array the env writes at task
-    changes; each window uploads it.
+    Two faces. The env's (:meth:`step_actuated`, :meth:`place_obstacles`, :meth:`reset`, :meth:`device_qpos`)
+    takes and gives torch tensors on the device, views of Warp's arrays where it can, and waits for the device
+    only every ``POOL_CHECK_EVERY`` windows. The host's (:meth:`step` with host torques, ``state``, ``qpos``, the
+    host array ``obstacles`` that :meth:`step` uploads) gives numpy, as BatchPhysics does: for the parity tests and
+    the benches, which drive both engines alike.
     """
 
-    body_positions = BatchPhysics.body_positions  # host kinematics from ``state``: the same C code path
     zero_readings = BatchPhysics.zero_readings
 
     def __init__(self, snake: SnakeModel, num_envs: int, device: str = "cpu", nconmax: int = 32, njmax: int = 128):
@@ -252,6 +275,7 @@ class WarpBatchPhysics:
         self.actuation: DeviceActuation | None = None  # set by drive(): the torques are made on the device
         self._graphs: dict = {}  # the captured windows (CUDA only), by (driven, K)
         self._warm: set = set()  # CUDA: a window's kernels load on its first (eager) run, before any capture
+        self._windows = 0  # env windows run (step_actuated), for the pool check's pace
 
     def use_models(self, models: list[mujoco.MjModel]) -> None:
         """Step world i with the values of ``models[i]`` (as BatchPhysics.use_models): the PER_SNAKE_FIELDS get one
@@ -292,13 +316,31 @@ class WarpBatchPhysics:
         self._d.qpos.assign(value[:, self.qpos_slice])
         self._d.qvel.assign(value[:, self.qvel_slice])
 
-    def reset(self, mask: np.ndarray) -> None:
-        if not np.any(mask):
-            return
+    def reset(self, mask) -> None:
+        """Restart the worlds in ``mask`` [N] (numpy, or a bool tensor on the device) from the initial state."""
+        if isinstance(mask, np.ndarray):
+            if not mask.any():
+                return
+            flags = wp.array(mask.astype(np.int32), dtype=int, device=self.device)
+        else:
+            flags = wp.from_torch(mask.to(torch.int32).contiguous())
         d = self._d
         wp.launch(_reset, dim=self.num_envs, device=self.device,
-                  inputs=[wp.array(np.asarray(mask, dtype=np.int32), dtype=int, device=self.device), self._qpos0,
-                          d.qpos, d.qvel, d.qacc_warmstart, d.time])
+                  inputs=[flags, self._qpos0, d.qpos, d.qvel, d.qacc_warmstart, d.time])
+
+    def device_qpos(self) -> torch.Tensor:
+        return wp.to_torch(self._d.qpos).to(torch.float64)
+
+    def place_obstacles(self, mask: torch.Tensor, field: torch.Tensor) -> None:
+        """Posts at ``field`` [N, n_obstacles, 2] (on the ground) for the worlds in ``mask`` [N], on the device."""
+        posts = wp.to_torch(self._d.mocap_pos)
+        field = torch.cat((field, torch.zeros_like(field[..., :1])), dim=-1).to(posts)
+        posts.copy_(torch.where(mask.reshape(-1, 1, 1), field, posts))
+
+    def body_positions(self, index: int) -> np.ndarray:
+        """Host kinematics of snake ``index`` from the device's state and posts (for recordings)."""
+        self.obstacles = self._d.mocap_pos.numpy().astype(np.float64)
+        return BatchPhysics.body_positions(self, index)
 
     # ------------------------------------------------------------------ stepping
     def drive(self, actuation: DeviceActuation) -> None:
@@ -320,7 +362,7 @@ class WarpBatchPhysics:
     def step(self, torque: np.ndarray, active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """As :meth:`BatchPhysics.step`: torques [N, K, n] -> window means of the touch sensors [N, 4(n+1)] and
         the centre-of-mass velocity [N, 3], the curvature at the window's end [N, n]; ``self.diverged`` and
-        ``self.readings``.
+        ``self.readings``. The host's face: the posts come from ``self.obstacles``.
 
         Every world steps; a snake left out of ``active`` gets its state back afterwards and reports zeros.
         """
@@ -330,23 +372,36 @@ class WarpBatchPhysics:
                 self._ctrl = wp.zeros((k, self.num_envs, self.model.nu), dtype=float)
                 self._graphs.pop((False, k), None)
             self._ctrl.assign(np.ascontiguousarray(torque.transpose(1, 0, 2), dtype=np.float32))
-        return self._step(k, False, active)
+            if self.snake.n_obstacles:
+                self._d.mocap_pos.assign(self.obstacles.astype(np.float32))
+        touch, com_velocity, curvature, diverged, readings = self._step(k, False, active)
+        self._check_pool()
+        self.diverged = diverged.cpu().numpy()
+        self.readings = {name: r.cpu().numpy() for name, r in readings.items()}
+        return touch.cpu().numpy(), com_velocity.cpu().numpy(), curvature.cpu().numpy()
 
-    def step_actuated(self, steps: int, u_e: np.ndarray, kf: np.ndarray, command: np.ndarray | None, seed: int,
-                      active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """As :meth:`step`, the window's ``steps`` torques made on the device from the tonic inputs u_e [N, n] and
-        K_f [N, 1] (or the chamber commands [N, n], held); also returns the CPG's last output psi [N, n]."""
+    def step_actuated(self, steps: int, u_e: torch.Tensor, kf: torch.Tensor, command: torch.Tensor | None,
+                      seed: int, active: np.ndarray | None = None) -> Window:
+        """The env's window: ``steps`` physics steps whose torques are made on the device from the tonic inputs u_e
+        [N, n] and K_f [N, 1] (or the chamber commands [N, n], held), tensors on the device."""
         with wp.ScopedDevice(self.device):
             self.actuation.load(u_e, kf, command, seed)
-        out = self._step(steps, True, active)
-        return (*out, self.actuation.psi.numpy().astype(np.float64))
+        touch, com_velocity, curvature, diverged, readings = self._step(steps, True, active)
+        self._windows += 1
+        if self._windows % POOL_CHECK_EVERY == 0:
+            self._check_pool()
+        psi = wp.to_torch(self.actuation.psi).to(torch.float64)
+        return Window(touch, com_velocity, curvature, psi, self.device_qpos(), diverged, readings)
 
-    def _step(self, k: int, driven: bool, active: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _check_pool(self) -> None:
+        if (self._d.overflow.numpy() & POOL_OVERFLOW).any():
+            raise RuntimeError("mujoco_warp's contact pool overflowed: raise env.physics.nconmax (contacts per "
+                               "snake) or env.physics.njmax (constraint rows per snake)")
+
+    def _step(self, k: int, driven: bool, active: np.ndarray | None) -> tuple:
         d = self._d
         partial = active is not None and not np.all(active)
         with wp.ScopedDevice(self.device):
-            if self.snake.n_obstacles:
-                d.mocap_pos.assign(self.obstacles.astype(np.float32))
             self._active.assign(np.ones(self.num_envs, np.int32) if not partial else active.astype(np.int32))
             if partial:
                 for saved, now in zip(self._saved, (d.qpos, d.qvel, d.qacc_warmstart, d.time)):
@@ -355,19 +410,18 @@ class WarpBatchPhysics:
             wp.launch(_settle, dim=self.num_envs,
                       inputs=[self._active, self._qpos0, QVEL_LIMIT, *self._saved, self._acc, d.sensordata, d.overflow,
                               d.qpos, d.qvel, d.qacc_warmstart, d.time, self._bad])
-            if (d.overflow.numpy() & POOL_OVERFLOW).any():
-                raise RuntimeError("mujoco_warp's contact pool overflowed: raise env.physics.nconmax (contacts per "
-                                   "snake) or env.physics.njmax (constraint rows per snake)")
-            acc, last = self._acc.numpy(), d.sensordata.numpy()
-            self.diverged = self._bad.numpy().astype(bool)
-        touch = acc[:, self.snake.touch_slice].astype(np.float64)
-        com_velocity = acc[:, self.snake.com_velocity_slice].astype(np.float64)
-        curvature = last[:, self.snake.curvature_slice].astype(np.float64)
-        self.readings = {name: acc[:, sl].astype(np.float64) for name, sl in self.snake.sensor_slices.items()}
-        quiet = self.diverged | (~active if partial else False)
-        for out in (touch, com_velocity, curvature, *self.readings.values()):
-            out[quiet] = 0.0
-        return touch, com_velocity, curvature
+        acc, last = wp.to_torch(self._acc), wp.to_torch(d.sensordata)
+        diverged = wp.to_torch(self._bad) != 0
+        quiet = diverged | ~wp.to_torch(self._active).bool() if partial else diverged
+        quiet = quiet.reshape(-1, 1)
+
+        def reading(source, sl):  # float64 copies: the next window overwrites the device's arrays
+            return torch.where(quiet, 0.0, source[:, sl].to(torch.float64))
+
+        snake = self.snake
+        readings = {name: reading(acc, sl) for name, sl in snake.sensor_slices.items()}
+        return (reading(acc, snake.touch_slice), reading(acc, snake.com_velocity_slice),
+                reading(last, snake.curvature_slice), diverged, readings)
 
     def _run_window(self, k: int, driven: bool) -> None:
         if not (self.device.is_cuda and (driven, k) in self._warm):

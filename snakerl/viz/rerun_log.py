@@ -32,6 +32,7 @@ from tensordict.utils import NestedKey
 from tqdm import tqdm
 
 from snakerl.config import ConfigError
+from snakerl.env.arrays import to_numpy
 from snakerl.env.randomize import WORLD_KEYS
 
 ARROW_LENGTH = 0.1  # m, drawn length of a saturated contact force
@@ -144,13 +145,14 @@ class TrajectoryRecorder:
         self.rec.log("snake/body", rr.LineStrips3D([points], colors=[(77, 153, 230)], radii=0.005))
         self.rec.log("snake/bodies", rr.Boxes3D(centers=bodies, half_sizes=self.half_size, quaternions=quaternions,
                                                 colors=[(217, 115, 51)], fill_mode="solid"))
-        if self.obstacle_shape is not None and not np.array_equal(self._shown_obstacles, env.obstacles[i]):
-            self._shown_obstacles = env.obstacles[i].copy()
+        obstacles = to_numpy(env.obstacles[i])
+        if self.obstacle_shape is not None and not np.array_equal(self._shown_obstacles, obstacles):
+            self._shown_obstacles = obstacles
             radius, half = self.obstacle_shape
             centres = np.concatenate((self._shown_obstacles, np.full((len(self._shown_obstacles), 1), half)), axis=1)
             self.rec.log("obstacles", rr.Cylinders3D(centers=centres, lengths=2 * half, radii=radius,
                                                      colors=[(128, 128, 128)], fill_mode="solid"))
-        goal, radius = env.task.goal[i].copy(), float(env.radii[env.task.level[i]])
+        goal, radius = to_numpy(env.task.goal[i]), float(env.radii[env.task.level[i]])
         if self._shown_goal != (*goal, radius):
             self._shown_goal = (*goal, radius)
             self.rec.log("goal", rr.Points3D([[goal[0], goal[1], 0.0]], radii=0.02, colors=[(40, 180, 60)]))
