@@ -112,6 +112,9 @@ class SnakeEnv(EnvBase):
         self.num_envs = num_envs
         self.snake = build_snake(cfg)
         self.on_device = on_device  # the rules run in torch on the physics' device (else numpy on the host)
+        self.cpg = MatsuokaCPG(cfg.cpg, self.n)
+        self.pneumatics = Pneumatics(cfg.robot.pneumatics, cfg.physics_dt)
+        self.actuation = None  # warp: the CPG and the pneumatics run on the device, inside the physics window
         if on_device:
             from array_api_compat import torch as xp
 
@@ -119,17 +122,13 @@ class SnakeEnv(EnvBase):
 
             p = cfg.physics
             self.physics = WarpBatchPhysics(self.snake, num_envs, p.device, p.nconmax, p.njmax)
+            self.actuation = DeviceActuation(cfg.cpg, self.pneumatics, cfg.physics_dt, num_envs, self.n,
+                                             use_cpg=cfg.actuation == "cpg")
+            self.physics.drive(self.actuation)
         else:
             xp = np
             self.physics = BatchPhysics(self.snake, num_envs, cfg.num_threads)
         self.xp = xp
-        self.cpg = MatsuokaCPG(cfg.cpg, self.n)
-        self.pneumatics = Pneumatics(cfg.robot.pneumatics, cfg.physics_dt)
-        self.actuation = None  # warp: the CPG and the pneumatics run on the device, inside the physics window
-        if on_device:
-            self.actuation = DeviceActuation(cfg.cpg, self.pneumatics, cfg.physics_dt, num_envs, self.n,
-                                             use_cpg=cfg.actuation == "cpg")
-            self.physics.drive(self.actuation)
         self.world = World(cfg, self.snake, self.physics, self.pneumatics, num_envs)  # env.randomize
         self.radii = self._array(cfg.goal.accept_radii)
         self.reward_terms = {name: (apf.REWARD_TERMS[name], weight) for name, weight in cfg.reward.terms.items()}
@@ -140,9 +139,9 @@ class SnakeEnv(EnvBase):
         self._set_seed(seed)
         self._allocate()
 
-    def _array(self, value, dtype=None):
-        """``value`` as an array where the rules run (numpy, or a tensor on the device), float64 by default."""
-        return self.xp.asarray(value, dtype=dtype or self.xp.float64, device=self.device if self.on_device else None)
+    def _array(self, value):
+        """``value`` as a float64 array where the rules run (numpy, or a tensor on the device)."""
+        return self.xp.asarray(value, dtype=self.xp.float64, device=self.device if self.on_device else None)
 
     def _full(self, shape, value, dtype=None):
         return self.xp.full(shape, value, dtype=dtype or self.xp.float64,
