@@ -57,23 +57,23 @@ def _grid(ob: ObstacleConfig, tasks: int, rng: np.random.Generator) -> np.ndarra
 
 def _random_posts(ob: ObstacleConfig, tasks: int, rng: np.random.Generator) -> np.ndarray:
     """``count`` posts drawn uniformly in a ``extent`` = [along, across] rectangle, redrawn until every two
-    are at least ``min_gap`` apart surface to surface (so the snake, narrower than the gap, can pass)."""
+    are at least ``min_gap`` apart surface to surface (so the snake, narrower than the gap, can pass). Each try
+    draws one post for every task still short of posts, so a batch of tasks costs about as many tries as one."""
     half = np.asarray(ob.extent, dtype=np.float64) / 2
     min_centres = ob.min_gap + 2 * ob.radius
-    out = np.empty((tasks, ob.count, 2))
-    for t in range(tasks):
-        placed: list[np.ndarray] = []
-        for _ in range(ob.count * 1000):
-            p = rng.uniform(-half, half)
-            if all(np.linalg.norm(p - q) >= min_centres for q in placed):
-                placed.append(p)
-                if len(placed) == ob.count:
-                    break
-        else:
-            raise ConfigError(f"env.obstacles.count={ob.count} is invalid: allowed a count that fits "
-                              f"env.obstacles.extent={list(ob.extent)} with env.obstacles.min_gap={ob.min_gap}")
-        out[t] = placed
-    return out
+    out = np.full((tasks, ob.count, 2), np.nan)  # a post not yet placed is NaN, which is never too close
+    placed = np.zeros(tasks, dtype=np.int64)
+    for _ in range(ob.count * 1000):
+        short = np.flatnonzero(placed < ob.count)
+        if not short.size:
+            return out
+        p = rng.uniform(-half, half, (short.size, 2))
+        fits = ~(np.linalg.norm(out[short] - p[:, None], axis=-1) < min_centres).any(axis=1)
+        rows = short[fits]
+        out[rows, placed[rows]] = p[fits]
+        placed[rows] += 1
+    raise ConfigError(f"env.obstacles.count={ob.count} is invalid: allowed a count that fits "
+                      f"env.obstacles.extent={list(ob.extent)} with env.obstacles.min_gap={ob.min_gap}")
 
 
 def _corridor_count(ob: ObstacleConfig) -> int:
