@@ -124,4 +124,5 @@ def test_step_breakdown_without_physics_times_the_host_part_of_still_snakes():
     assert done.returncode == 0, done.stderr[-2000:]
     result = json.loads(done.stdout.strip().splitlines()[-1])
     ms = result["ms_per_step"]["3"]
-    assert result["physics"] == "stub" and 0 < ms["physics"] < ms["host_part"] < ms["total"]
+    assert result["physics"] == "stub" and ms["physics"] > 0 and 0 < ms["host_part"] < ms["total"]
+    assert ms["host_part"] == pytest.approx(ms["total"] - ms["physics"] - ms["window"], abs=0.01)
