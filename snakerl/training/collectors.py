@@ -79,9 +79,11 @@ def make_collector(cfg: CollectorConfig | None, env, policy, frames_per_batch: i
     ``env`` has already been reseeded with ``seed`` and set to the curriculum level by the trainer.
     """
     if cfg is None or cfg.name == "local":
+        # the networks and the learners run on the CPU; an env on a device (warp on cuda) hands its steps across
         return Collector(with_episode_stats(env), policy, frames_per_batch=frames_per_batch, total_frames=total_frames,
                          exploration_type=ExplorationType.RANDOM, trust_policy=True,
-                         auto_register_policy_transforms=False)
+                         auto_register_policy_transforms=False, env_device=env.device, policy_device="cpu",
+                         storing_device="cpu")
     return _ray_pool(cfg, env, policy, frames_per_batch).segment(total_frames, seed)
 
 
