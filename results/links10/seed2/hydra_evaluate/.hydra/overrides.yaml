@@ -1,0 +1,5 @@
+- stage=evaluate
+- seed=2
+- run_dir=results/links10/seed2
+- env.robot.n_links=10
+- env.num_threads=1
