@@ -1,0 +1,5 @@
+- run_dir=results/links10
+- tests=100
+- seed=0
+- env.robot.n_links=10
+- env.num_threads=1
