@@ -1,0 +1,9 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/robust_optcopy_seed0
+- scenarios.train=train_randomized
+- controller.c1_extra_inputs=[cpg_output]
+- algo.ppo.option_entropy_coef=0.1
+- algo.ppo.deliberation_cost=0
+- algo.fp.max_rounds=4
+- env.num_threads=1
