@@ -1,0 +1,10 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/robust_kf25_375_seed0
+- scenarios.train=train_randomized
+- controller.c1_extra_inputs=[cpg_output]
+- controller.kf_options=[0.25,0.375,1.0]
+- algo.ppo.option_entropy_coef=0.1
+- algo.ppo.deliberation_cost=0
+- algo.fp.max_rounds=4
+- env.num_threads=1
