@@ -1,0 +1,11 @@
+- stage=fictitious_play
+- seed=0
+- run_dir=results/probes/robust_kf375_25_r8_seed0
+- scenarios.train=train_randomized
+- controller.c1_extra_inputs=[cpg_output]
+- controller.kf_options=[0.375,0.25,1.0]
+- algo.ppo.option_entropy_coef=0.1
+- algo.ppo.deliberation_cost=0
+- algo.fp.max_rounds=8
+- env.num_threads=1
+- resume=force
